@@ -1,0 +1,1 @@
+"""World rules, maps, instances and the observation model. numpy (and scipy) only."""
