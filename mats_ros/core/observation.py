@@ -90,16 +90,23 @@ def observe_all(step: int, positions: np.ndarray, goals: np.ndarray, goal_counts
                 obs_radius: int) -> list[Observation]:
     """Observations of every robot. ``positions``/``goals``: ``int [N, 2]``; ``goal_counts``: ``int [N]``."""
     positions = np.asarray(positions, dtype=np.int64)
-    n = len(positions)
-    diff = np.abs(positions[:, None, :] - positions[None, :, :]).max(axis=2)  # [N, N] Chebyshev
-    visible = diff <= obs_radius
-    np.fill_diagonal(visible, False)
-    order = np.lexsort((positions[:, 1], positions[:, 0]))  # row-major
-    pos_t = [(int(r), int(c)) for r, c in positions]
-    goal_t = [(int(r), int(c)) for r, c in goals]
-    out = []
-    for i in range(n):
-        seen = order[visible[i, order]]
-        out.append(Observation(i, step, pos_t[i], goal_t[i], int(goal_counts[i]),
-                               tuple((pos_t[j], goal_t[j]) for j in seen), obs_radius))
-    return out
+    n, r = len(positions), int(obs_radius)
+    if n == 0:
+        return []
+    rel = positions - positions.min(axis=0)
+    occupancy = np.full(tuple(rel.max(axis=0) + 1 + 2 * r), -1, dtype=np.int64)
+    occupancy[rel[:, 0] + r, rel[:, 1] + r] = np.arange(n)
+    span = np.arange(2 * r + 1)
+    windows = occupancy[rel[:, 0, None, None] + span[None, :, None], rel[:, 1, None, None] + span[None, None, :]]
+    windows[np.arange(n), r, r] = -1  # not oneself
+    flat = windows.reshape(n, -1)
+    rows, cols = np.nonzero(flat >= 0)  # per robot, row-major inside its window
+    seen = flat[rows, cols].tolist()
+    bounds = np.searchsorted(rows, np.arange(n + 1)).tolist()
+    pos_t = [(a, b) for a, b in positions.tolist()]
+    goal_t = [(a, b) for a, b in np.asarray(goals).tolist()]
+    pair = list(zip(pos_t, goal_t))
+    counts = np.asarray(goal_counts).tolist()
+    return [Observation(i, step, pos_t[i], goal_t[i], counts[i],
+                        tuple([pair[j] for j in seen[bounds[i]:bounds[i + 1]]]), r)
+            for i in range(n)]

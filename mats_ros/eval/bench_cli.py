@@ -1,0 +1,73 @@
+"""``mats-ros bench``: one in-process episode, a table or one JSON object."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--map", default="warehouse", help="built-in map name or map file (see 'mats-ros maps')")
+    p.add_argument("--agents", type=int, default=64, help="number of robots")
+    p.add_argument("--seed", type=int, default=0, help="instance seed (POGEMA-compatible)")
+    p.add_argument("--steps", type=int, default=512, help="episode length")
+    p.add_argument("--planner", default="greedy", help="planner name (see --list-planners)")
+    p.add_argument("--obs-radius", type=int, default=5, help="field-of-view radius R (window 2R+1)")
+    p.add_argument("--expansions", type=int, help="MCTS expansions per decision (mats-lp)")
+    p.add_argument("--time-budget-ms", type=float, help="anytime mode: search budget per robot-step (mats-lp)")
+    p.add_argument("--planning-agents", type=int, help="K, robots that branch over all actions (mats-lp)")
+    p.add_argument("--sample", action="store_true", help="sample the policy instead of argmax (cost-tracer)")
+    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help="any other planner config field (JSON value), repeatable")
+    p.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    p.add_argument("--list-planners", action="store_true", help="list planner names and exit")
+
+
+def planner_config(args: argparse.Namespace) -> dict:
+    config: dict = {}
+    for key in ("expansions", "time_budget_ms", "planning_agents"):
+        if getattr(args, key) is not None:
+            config[key] = getattr(args, key)
+    if args.sample:
+        config["sample"] = True
+    for item in args.option:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--option expects KEY=VALUE, got {item!r}")
+        try:
+            config[key] = json.loads(value)
+        except json.JSONDecodeError:
+            config[key] = value
+    return config
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..core.maps import load_map
+    from ..planning.registry import planner_names
+    from .progress import ProgressBar
+    from .runner import run_episode
+
+    if args.list_planners:
+        for name, text in planner_names().items():
+            print(f"{name:28s} {text}")
+        return 0
+    try:
+        grid = load_map(args.map)
+        config = planner_config(args)
+        bar = ProgressBar(args.steps, f"{args.planner} {grid.name} x{args.agents}")
+        result = run_episode(grid, args.agents, args.seed, args.planner, args.steps, config, args.obs_radius,
+                             progress=lambda t, total, world: bar.update(t, f"thr {world.throughput:.3f}"))
+    except ValueError as exc:
+        print(f"mats-ros bench: {exc}", file=sys.stderr)
+        return 2
+    summary = result.summary()
+    summary["map"] = args.map
+    summary["planner_config"] = config
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for key, value in summary.items():
+            text = f"{value:.4f}" if isinstance(value, float) else str(value)
+            print(f"{key:16s} {text}")
+    return 0

@@ -1,0 +1,76 @@
+"""In-process fleet runs: one world, one planner object per robot, each fed only its observation."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Optional
+
+import numpy as np
+
+from ..core.distances import CostToGo
+from ..core.grid import GridMap
+from ..core.instances import make_instance
+from ..core.world import LifelongWorld
+from ..planning.protocol import act_all
+from ..planning.registry import make_planner
+
+
+def planner_rng(seed: int, robot: int) -> np.random.Generator:
+    """The generator robot ``robot``'s planner gets in an episode with instance seed ``seed``.
+
+    The ROS planner node uses the same rule, so ROS and in-process runs decide alike.
+    """
+    return np.random.default_rng([int(seed), int(robot)])
+
+
+@dataclass
+class EpisodeResult:
+    """One episode. ``positions``: ``int64 [T+1, N, 2]`` when recorded."""
+
+    map: str
+    agents: int
+    seed: int
+    steps: int
+    planner: str
+    throughput: float
+    goals_reached: int
+    ms_per_decision: float
+    wall_s: float
+    positions: Optional[np.ndarray] = field(default=None, repr=False)
+
+    def summary(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in ("map", "agents", "seed", "steps", "planner", "throughput",
+                                              "goals_reached", "ms_per_decision", "wall_s")}
+
+
+def run_episode(grid: GridMap, agents: int, seed: int, planner: str, steps: int = 512,
+                planner_config: dict[str, Any] | None = None, obs_radius: int = 5,
+                record: bool = False, progress: Callable[[int, int, LifelongWorld], None] | None = None
+                ) -> EpisodeResult:
+    """Run one lifelong episode of ``steps`` steps.
+
+    ``ms_per_decision`` is CPU time (``time.process_time``) spent in the planners, per robot per
+    step, in milliseconds.
+    """
+    ctg = CostToGo(grid)
+    world = LifelongWorld(make_instance(grid, agents, seed, obs_radius=obs_radius), steps, obs_radius, ctg)
+    planners = [make_planner(planner, grid, i, planner_config, planner_rng(seed, i), cost_to_go=ctg)
+                for i in range(agents)]
+    trajectory = [world.positions.copy()] if record else None
+    cpu = 0.0
+    wall0 = time.perf_counter()
+    while not world.done:
+        observations = world.observe()
+        c0 = time.process_time()
+        actions = act_all(planners, observations)
+        cpu += time.process_time() - c0
+        world.step(np.asarray(actions, dtype=np.int64))
+        if record:
+            trajectory.append(world.positions.copy())
+        if progress is not None:
+            progress(world.t, steps, world)
+    wall = time.perf_counter() - wall0
+    return EpisodeResult(grid.name, agents, seed, steps, planner, world.throughput, world.total_reached,
+                         1000.0 * cpu / (steps * agents), wall,
+                         np.stack(trajectory) if record else None)

@@ -1,0 +1,1 @@
+"""Planners: observation -> action, one object per robot. MATS-LP and the baselines."""

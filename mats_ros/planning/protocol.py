@@ -1,0 +1,35 @@
+"""The Planner protocol: one object per robot, ``act(observation) -> action``.
+
+A planner is built with the static map and its config, may keep memory between steps, and sees
+nothing but its own robot's :class:`~mats_ros.core.observation.Observation`. Randomness comes
+from the ``numpy.random.Generator`` handed to it at construction.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Protocol, Sequence, runtime_checkable
+
+import numpy as np
+
+from ..core.grid import GridMap
+from ..core.observation import Observation
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """Decides one robot's next action (``0..4``) from that robot's observation."""
+
+    def act(self, observation: Observation) -> int: ...
+
+
+#: ``factory(grid, robot, config, rng) -> Planner``; ``config`` is a plain dict of overrides.
+PlannerFactory = Callable[[GridMap, int, dict[str, Any], np.random.Generator], Planner]
+
+
+def act_all(planners: Sequence[Planner], observations: Sequence[Observation]) -> list[int]:
+    """Every robot's action. Uses a class's ``act_batch(planners, observations)`` when all
+    planners share a class that has one (it must decide exactly what ``act`` would)."""
+    cls = type(planners[0]) if planners else None
+    if cls is not None and hasattr(cls, "act_batch") and all(type(p) is cls for p in planners):
+        return [int(a) for a in cls.act_batch(planners, observations)]
+    return [int(p.act(o)) for p, o in zip(planners, observations)]

@@ -1,0 +1,181 @@
+"""Encode and decode the fleet's JSON payloads (carried in ``std_msgs/String``).
+
+Every payload is a JSON object with ``"schema": "mats_ros/<kind>"`` and ``"version"``. Decoding
+never raises on bad input: it returns a :class:`Rejection` naming the reason and the field at
+fault. Reasons (the keys of the ``rejected`` counts in ``/fleet/metrics``):
+
+- ``oversize``         payload longer than the kind's byte limit
+- ``malformed_json``   not JSON (NaN/Infinity count as not JSON), or nested too deeply
+- ``not_an_object``    valid JSON, but not an object
+- ``wrong_schema``     ``schema`` missing or not this topic's kind
+- ``wrong_version``    ``version`` missing or not the version this code speaks
+- ``missing_field`` / ``unexpected_field`` / ``wrong_type`` / ``out_of_range``  the schema's checks
+- ``illegal_action``   ``action`` not in 0..4
+- ``unknown_robot`` / ``wrong_robot`` / ``stale_step`` / ``future_step`` / ``duplicate_move``
+  semantic checks by the receiver (see :mod:`mats_ros.ros.step_collector`)
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any, Optional, Union
+
+from ..core.grid import GridMap
+from ..core.observation import Observation
+from .schemas import SCHEMA_PREFIX, SCHEMA_VERSIONS, validator
+
+REASONS = (
+    "oversize", "malformed_json", "not_an_object", "wrong_schema", "wrong_version", "missing_field",
+    "unexpected_field", "wrong_type", "out_of_range", "illegal_action", "unknown_robot", "wrong_robot",
+    "stale_step", "future_step", "duplicate_move",
+)
+
+#: Byte limits per payload kind (an observation lists at most (2R+1)^2 - 1 robots).
+MAX_BYTES = {"move": 4096, "goal_assignment": 4096, "observation": 1 << 20, "fleet_metrics": 1 << 20}
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """Why a payload was refused. ``field`` is a ``/``-separated path ('' = the whole payload)."""
+
+    reason: str
+    field: str
+    detail: str
+
+    def __str__(self) -> str:
+        where = f" at '{self.field}'" if self.field else ""
+        return f"{self.reason}{where}: {self.detail}"
+
+
+@dataclass(frozen=True)
+class Move:
+    """A decoded move. ``action`` in 0..4; ``decision_ms`` None when the planner did not say."""
+
+    robot: int
+    step: int
+    action: int
+    decision_ms: Optional[float] = None
+
+
+def _no_constants(name: str):
+    raise ValueError(f"{name} is not JSON")
+
+
+def encode(kind: str, body: dict[str, Any]) -> str:
+    """``body`` plus the schema header, as compact JSON."""
+    payload = {"schema": SCHEMA_PREFIX + kind, "version": SCHEMA_VERSIONS[kind]}
+    payload.update(body)
+    return json.dumps(payload, separators=(",", ":"), allow_nan=False)
+
+
+def decode(kind: str, text: Any) -> Union[dict[str, Any], Rejection]:
+    """Parse and validate a payload of ``kind``; the dict on success, else a :class:`Rejection`."""
+    if not isinstance(text, str):
+        return Rejection("wrong_type", "", f"payload is {type(text).__name__}, not text")
+    if len(text) > MAX_BYTES[kind]:
+        return Rejection("oversize", "", f"{len(text)} characters, the limit for {kind} is {MAX_BYTES[kind]}")
+    try:
+        data = json.loads(text, parse_constant=_no_constants)
+    except (ValueError, RecursionError) as exc:
+        return Rejection("malformed_json", "", str(exc)[:120])
+    if not isinstance(data, dict):
+        return Rejection("not_an_object", "", f"payload is a JSON {type(data).__name__}")
+    if data.get("schema") != SCHEMA_PREFIX + kind:
+        return Rejection("wrong_schema", "schema", f"expected {SCHEMA_PREFIX + kind!r}, got {_short(data.get('schema'))}")
+    if type(data.get("version")) is not int or data["version"] != SCHEMA_VERSIONS[kind]:
+        return Rejection("wrong_version", "version", f"expected {SCHEMA_VERSIONS[kind]}, got {_short(data.get('version'))}")
+    v = validator(kind)
+    if v.is_valid(data):
+        return data
+    return _classify(min(v.iter_errors(data), key=lambda e: (len(e.absolute_path), list(map(str, e.absolute_path)))))
+
+
+def _classify(error) -> Rejection:
+    path = "/".join(str(p) for p in error.absolute_path)
+    kind = error.validator
+    if kind == "required":
+        missing = [k for k in error.validator_value if k not in error.instance]
+        field = "/".join(p for p in (path, missing[0] if missing else "") if p)
+        return Rejection("missing_field", field, "required field is missing")
+    if kind == "additionalProperties":
+        allowed = set(error.schema.get("properties", {}))
+        extra = sorted(str(k) for k in error.instance if k not in allowed)
+        field = "/".join(p for p in (path, extra[0] if extra else "") if p)
+        return Rejection("unexpected_field", field, "field is not in the schema")
+    if kind == "type":
+        return Rejection("wrong_type", path, f"expected {error.validator_value}, got {_short(error.instance)}")
+    if path == "action" and kind in ("minimum", "maximum"):
+        return Rejection("illegal_action", path, f"action must be 0..4, got {_short(error.instance)}")
+    return Rejection("out_of_range", path, error.message[:120])
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+# ----------------------------------------------------------------------------- moves
+
+def encode_move(robot: int, step: int, action: int, decision_ms: Optional[float] = None) -> str:
+    body: dict[str, Any] = {"robot": int(robot), "step": int(step), "action": int(action)}
+    if decision_ms is not None:
+        body["decision_ms"] = round(float(decision_ms), 4)
+    return encode("move", body)
+
+
+def decode_move(text: Any) -> Union[Move, Rejection]:
+    data = decode("move", text)
+    if isinstance(data, Rejection):
+        return data
+    ms = data.get("decision_ms")
+    return Move(int(data["robot"]), int(data["step"]), int(data["action"]), None if ms is None else float(ms))
+
+
+# ----------------------------------------------------------------------------- observations
+
+def encode_observation(obs: Observation, deadline_s: Optional[float] = None) -> str:
+    body = obs.to_dict()
+    if deadline_s is not None:
+        body["deadline_s"] = float(deadline_s)
+    return encode("observation", body)
+
+
+def decode_observation(text: Any, robot: int, grid: Optional[GridMap] = None) -> Union[Observation, Rejection]:
+    """An observation addressed to ``robot``; with ``grid``, every cell must lie on the map."""
+    data = decode("observation", text)
+    if isinstance(data, Rejection):
+        return data
+    if data["robot"] != robot:
+        return Rejection("wrong_robot", "robot", f"observation for robot {data['robot']} on robot {robot}'s topic")
+    if grid is not None:
+        cells = [("position", data["position"]), ("goal", data["goal"])]
+        cells += [(f"others/{k}/{f}", o[f]) for k, o in enumerate(data["others"]) for f in ("position", "goal")]
+        for field, (r, c) in cells:
+            if not grid.is_free(r, c):
+                return Rejection("out_of_range", field, f"cell {(r, c)} is not a free cell of the map")
+    return Observation.from_dict(data)
+
+
+# ----------------------------------------------------------------------------- goals and metrics
+
+def encode_goal(robot: int, step: int, goal, goal_index: int) -> str:
+    return encode("goal_assignment", {"robot": int(robot), "step": int(step),
+                                      "goal": [int(goal[0]), int(goal[1])], "goal_index": int(goal_index)})
+
+
+def decode_goal(text: Any, robot: int) -> Union[dict[str, Any], Rejection]:
+    data = decode("goal_assignment", text)
+    if isinstance(data, Rejection):
+        return data
+    if data["robot"] != robot:
+        return Rejection("wrong_robot", "robot", f"goal for robot {data['robot']} on robot {robot}'s topic")
+    return data
+
+
+def encode_metrics(body: dict[str, Any]) -> str:
+    return encode("fleet_metrics", body)
+
+
+def decode_metrics(text: Any) -> Union[dict[str, Any], Rejection]:
+    return decode("fleet_metrics", text)

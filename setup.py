@@ -1,0 +1,33 @@
+"""ament_python package ``mats_ros`` (also a plain pip package: ``pip install -e .``)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "mats_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description="Decentralized lifelong multi-robot pathfinding with MATS-LP on ROS 2",
+    license="MIT",
+    python_requires=">=3.10",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    package_data={f"{PACKAGE}.policy": ["weights/*"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/msg_schemas", glob("msg_schemas/*.json")),
+    ],
+    install_requires=["numpy", "scipy", "jsonschema", "pyyaml"],
+    zip_safe=False,
+    entry_points={
+        "console_scripts": [
+            "mats-ros = mats_ros.cli:main",
+            "world_simulator = mats_ros.ros.world_node:main",
+            "planner = mats_ros.ros.planner_node:main",
+        ],
+    },
+)

@@ -1,0 +1,108 @@
+"""Map files, generators and the warehouse layout."""
+
+import numpy as np
+import pytest
+
+from mats_ros.core.distances import CostToGo
+from mats_ros.core.maps import (MapFormatError, load_map, load_map_file, maze_map, parse_movingai,
+                                parse_pogema_text, random_map, warehouse_map)
+
+MOVINGAI = """type octile
+height 3
+width 4
+map
+..@.
+.TG.
+S.W.
+"""
+
+
+def test_movingai_map_is_read_with_its_cell_classes():
+    grid = parse_movingai(MOVINGAI, "tiny.map")
+    np.testing.assert_array_equal(grid.obstacles, [[0, 0, 1, 0], [0, 1, 0, 0], [0, 0, 1, 0]])
+    assert not grid.has_markers and grid.name == "tiny"
+
+
+@pytest.mark.parametrize("text,line,words", [
+    (MOVINGAI.replace("width 4", "width 5"), 5, "width 5"),
+    (MOVINGAI.replace(".TG.", ".TX."), 6, "unknown cell 'X' at column 3"),
+    (MOVINGAI.replace("height 3", "height three"), 4, "'height' must be a positive integer"),
+    (MOVINGAI.replace("map\n", ""), 4, "header"),
+    (MOVINGAI + "....\n", 8, "after the last map row"),
+    ("type octile\nheight 3\nwidth 4\nmap\n....\n", 6, "expected 3 map rows"),
+])
+def test_bad_movingai_files_name_the_line(text, line, words):
+    with pytest.raises(MapFormatError) as err:
+        parse_movingai(text, "bad.map")
+    assert err.value.line == line and words in str(err.value) and str(err.value).startswith(f"bad.map:{line}:")
+
+
+def test_pogema_text_with_markers_lists_starts_and_goals_row_major():
+    grid = parse_pogema_text("\n  @.$\n  #!.\n", "m.txt")
+    np.testing.assert_array_equal(grid.obstacles, [[0, 0, 0], [1, 0, 0]])
+    assert grid.start_cells == ((0, 0), (0, 1), (1, 2))
+    assert grid.goal_cells == ((0, 1), (0, 2), (1, 2))
+
+
+def test_pogema_text_without_markers_has_none():
+    grid = parse_pogema_text("..#\n...")
+    assert not grid.has_markers and grid.obstacles.sum() == 1
+
+
+@pytest.mark.parametrize("text,line,words", [
+    ("...\n..\n", 2, "row has 2 cells"),
+    ("...\n.x.\n", 2, "unknown cell 'x' at column 2"),
+    ("\n\n", 1, "no rows"),
+])
+def test_bad_pogema_text_names_the_line(text, line, words):
+    with pytest.raises(MapFormatError) as err:
+        parse_pogema_text(text, "p.txt")
+    assert err.value.line == line and words in str(err.value)
+
+
+def test_map_files_load_by_path(tmp_path):
+    (tmp_path / "a.map").write_text(MOVINGAI)
+    (tmp_path / "b.txt").write_text("..\n.#\n")
+    assert load_map(str(tmp_path / "a.map")).obstacles.sum() == 3
+    assert load_map_file(tmp_path / "b.txt").obstacles.sum() == 1
+    with pytest.raises(MapFormatError, match="cannot read"):
+        load_map_file(tmp_path / "missing.map")
+    with pytest.raises(ValueError, match="unknown map"):
+        load_map("nowhere-7")
+
+
+def test_random_map_is_pogemas_obstacle_draw():
+    from pogema import GridConfig
+    from pogema.generator import generate_obstacles
+
+    for size, density, seed in [(20, 0.2, 3), (24, 0.15, 0), (8, 0.3, 11)]:
+        ours = random_map(size, density, seed).obstacles
+        theirs = generate_obstacles(GridConfig(size=size, density=density, seed=seed))
+        np.testing.assert_array_equal(ours, theirs.astype(bool))
+    assert load_map("random-24-15-0").name == "random-24-15-0"
+
+
+@pytest.mark.parametrize("size,width", [(25, 1), (25, 2), (10, 1), (30, 2), (21, 3)])
+def test_mazes_are_connected_with_corridors_of_the_given_width(size, width):
+    grid = maze_map(size, width, seed=7)
+    assert grid.shape == (size, size)
+    assert CostToGo(grid).num_components == 1
+    # no 2x2 free block in one-wide mazes; corridors of width w contain w x w free blocks
+    free = grid.free
+    blocks = free[:-1, :-1] & free[1:, :-1] & free[:-1, 1:] & free[1:, 1:]
+    assert blocks.any() == (width > 1)
+    assert not np.array_equal(maze_map(size, width, 7).obstacles, maze_map(size, width, 8).obstacles)
+
+
+def test_warehouse_layout_matches_the_paper():
+    grid = warehouse_map()
+    assert grid.shape == (33, 46)
+    assert len(grid.start_cells) == 192 and len(grid.goal_cells) == 480
+    assert grid.obstacles.sum() == 8 * 3 * 10
+    assert grid.obstacles[2, 7:17].all() and not grid.obstacles[2, 17] and grid.obstacles[30, 29:39].all()
+    assert all(c in (1, 2, 4, 5, 40, 41, 43, 44) and r % 4 for r, c in grid.start_cells)
+    assert all(r % 2 == 1 and 7 <= c <= 38 and c not in (17, 28) for r, c in grid.goal_cells)
+    assert CostToGo(grid).num_components == 1
+    # round trip through POGEMA's text format keeps the markers
+    again = parse_pogema_text(grid.to_text())
+    assert again.start_cells == grid.start_cells and again.goal_cells == grid.goal_cells
