@@ -9,7 +9,7 @@ PY="${PYTHON:-python3}"
 if [ ! -x "$VENV/bin/python" ]; then
   "$PY" -m venv "$VENV"
 fi
-"$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade "pip==24.3.1" setuptools==75.6.0 wheel==0.45.1
+"$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade "pip==26.3" "setuptools==84.2.1"
 "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$REQ"
 "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e "$ROOT"
 echo "environment ready: $VENV" >&2

@@ -21,6 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                    help="any other planner config field (JSON value), repeatable")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
     p.add_argument("--list-planners", action="store_true", help="list planner names and exit")
 
 
@@ -55,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         grid = load_map(args.map)
         config = planner_config(args)
-        bar = ProgressBar(args.steps, f"{args.planner} {grid.name} x{args.agents}")
+        bar = ProgressBar(args.steps, f"{args.planner} {grid.name} x{args.agents}", force=args.progress)
         result = run_episode(grid, args.agents, args.seed, args.planner, args.steps, config, args.obs_radius,
                              progress=lambda t, total, world: bar.update(t, f"thr {world.throughput:.3f}"))
     except ValueError as exc:

@@ -71,3 +71,20 @@ def expert_actions(ctx: FeatureContext, positions: np.ndarray, goals: np.ndarray
     score = expert_scores(ctx, positions, goals, occupied, config)
     score = score + config.noise * rng.random(score.shape)
     return np.argmin(score, axis=1).astype(np.int64)
+
+
+def expert_probs(ctx: FeatureContext, positions: np.ndarray, goals: np.ndarray,
+                 rng: np.random.Generator, config: ExpertConfig = ExpertConfig(),
+                 samples: int = 16) -> np.ndarray:
+    """``float32 [N, 5]`` the expert's action distribution, estimated from ``samples`` noise draws
+    (the imitation target: softer and less noisy than one sampled action)."""
+    positions = np.asarray(positions, dtype=np.int64)
+    occupied = np.zeros(ctx.grid.shape, dtype=bool)
+    occupied[positions[:, 0], positions[:, 1]] = True
+    score = expert_scores(ctx, positions, goals, occupied, config)
+    noisy = score[None] + config.noise * rng.random((samples,) + score.shape)
+    choice = np.argmin(noisy, axis=2)  # [samples, N]
+    n = len(positions)
+    probs = np.zeros((n, 5), dtype=np.float32)
+    np.add.at(probs, (np.broadcast_to(np.arange(n), choice.shape), choice), 1.0 / samples)
+    return probs

@@ -1,0 +1,105 @@
+"""Collect the robots' moves for one world step, with a deadline. Plain Python, no ROS.
+
+The world opens step ``t``, offers every incoming move payload with the time it arrived, and
+closes the step once every robot has answered or the deadline has passed. A robot with no
+accepted move by then waits (action 0) and counts as a missed move. A payload that does not
+belong to the open step is rejected and leaves the step untouched.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Union
+
+import numpy as np
+
+from ..core.actions import WAIT
+from .codecs import Move, Rejection, decode_move
+
+
+@dataclass(frozen=True)
+class ClosedStep:
+    """The moves of one step. ``actions``: ``int64 [N]``; missed robots hold ``WAIT``.
+
+    ``decision_ms``: planner-reported times of the accepted moves that carried one;
+    ``response_ms``: time from opening the step to accepting each move.
+    """
+
+    step: int
+    actions: np.ndarray
+    missed: tuple[int, ...]
+    decision_ms: tuple[float, ...]
+    response_ms: tuple[float, ...]
+
+
+class StepCollector:
+    """Moves of ``num_robots`` robots for the open step; ``deadline_s = 0`` waits forever."""
+
+    def __init__(self, num_robots: int, deadline_s: float):
+        if num_robots < 1:
+            raise ValueError(f"num_robots must be >= 1, got {num_robots}")
+        if not deadline_s >= 0:
+            raise ValueError(f"deadline_s must be >= 0 (0 = wait forever), got {deadline_s}")
+        self.num_robots = int(num_robots)
+        self.deadline_s = float(deadline_s)
+        self.step: Optional[int] = None
+        self._opened_at = 0.0
+        self._moves: dict[int, Move] = {}
+        self._response_ms: list[float] = []
+
+    @property
+    def is_open(self) -> bool:
+        return self.step is not None
+
+    def open(self, step: int, now: float) -> None:
+        """Start collecting moves for ``step`` (the observations of ``step`` go out now)."""
+        if self.step is not None:
+            raise RuntimeError(f"step {self.step} is still open")
+        self.step, self._opened_at = int(step), float(now)
+        self._moves, self._response_ms = {}, []
+
+    def offer(self, topic_robot: int, text, now: float) -> Union[Move, Rejection]:
+        """A payload that arrived on ``robot_<topic_robot>/move``; the accepted move or why not."""
+        move = decode_move(text)
+        if isinstance(move, Rejection):
+            return move
+        if not 0 <= move.robot < self.num_robots:
+            return Rejection("unknown_robot", "robot", f"robot {move.robot} is not in this fleet (0..{self.num_robots - 1})")
+        if move.robot != topic_robot:
+            return Rejection("wrong_robot", "robot", f"move of robot {move.robot} on robot {topic_robot}'s topic")
+        if self.step is None or move.step < self.step:
+            return Rejection("stale_step", "step", f"move for step {move.step}, the world is at step {self.step}")
+        if move.step > self.step:
+            return Rejection("future_step", "step", f"move for step {move.step}, the world is at step {self.step}")
+        if move.robot in self._moves:
+            return Rejection("duplicate_move", "robot", f"robot {move.robot} already moved in step {self.step}")
+        self._moves[move.robot] = move
+        self._response_ms.append(1000.0 * (now - self._opened_at))
+        return move
+
+    @property
+    def answered(self) -> int:
+        return len(self._moves)
+
+    @property
+    def complete(self) -> bool:
+        return len(self._moves) == self.num_robots
+
+    def expired(self, now: float) -> bool:
+        return self.deadline_s > 0 and now - self._opened_at >= self.deadline_s
+
+    def ready(self, now: float) -> bool:
+        """True when the open step can be closed: every robot answered or the deadline passed."""
+        return self.is_open and (self.complete or self.expired(now))
+
+    def close(self) -> ClosedStep:
+        if self.step is None:
+            raise RuntimeError("no step is open")
+        actions = np.full(self.num_robots, WAIT, dtype=np.int64)
+        for robot, move in self._moves.items():
+            actions[robot] = move.action
+        missed = tuple(i for i in range(self.num_robots) if i not in self._moves)
+        decision = tuple(m.decision_ms for m in self._moves.values() if m.decision_ms is not None)
+        closed = ClosedStep(self.step, actions, missed, decision, tuple(self._response_ms))
+        self.step = None
+        return closed
