@@ -27,11 +27,12 @@ def padded_obstacles(obstacles: np.ndarray) -> np.ndarray:
     return out
 
 
-def resolve_moves(blocked_flat: np.ndarray, width_padded: int, cells: list[int], actions: list[int]) -> list[int]:
+def resolve_moves(blocked_flat, width_padded: int, cells: list[int], actions: list[int]) -> list[int]:
     """Resolve one step on flat cell ids of the padded grid.
 
     Args:
-        blocked_flat: ``bool [(H+2)*(W+2)]``, the padded obstacle map flattened.
+        blocked_flat: ``bool [(H+2)*(W+2)]``, the padded obstacle map flattened (an array or,
+            faster, a list).
         width_padded: ``W + 2``.
         cells: robot cells as flat padded ids, ``cells[i] = (row+1)*(W+2) + col+1``.
         actions: proposed actions ``0..4``.

@@ -42,7 +42,7 @@ class LifelongWorld:
         self.obs_radius = int(obs_radius)
         self.cost_to_go = cost_to_go or CostToGo(self.grid)
         self._streams = instance.goal_streams(self.cost_to_go)
-        self._blocked = padded_obstacles(self.grid.obstacles).ravel()
+        self._blocked = padded_obstacles(self.grid.obstacles).ravel().tolist()  # list: fast scalar lookups
         self._wp = self.grid.width + 2
         self._positions = instance.starts.astype(np.int64).copy()
         self._goals = instance.first_goals.astype(np.int64).copy()

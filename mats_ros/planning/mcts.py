@@ -194,6 +194,9 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
     rew: list[np.ndarray] = []
     child: list[list[int]] = []
     total: list[int] = []
+    nchild: list[int] = []
+    pn: list[np.ndarray] = []        # prior / (1 + N)
+    qs: list[np.ndarray] = []        # R + gamma * W / N, -inf while unvisited
     depth_of: list[int] = []
 
     def evaluate(state: ImdpState, parent_values: Optional[list[float]]):
@@ -224,7 +227,8 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
                 cache[s] = entry
                 probs[u], vals[u] = entry
         for u in range(n):
-            if frozen[u]:
+            if frozen[u]:  # waits for good: a neutral factor 1 in the joint prior
+                probs[u] = 1.0
                 vals[u] = parent_values[u] if parent_values is not None else 0.0
         return probs, vals
 
@@ -252,6 +256,9 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
         rew.append(np.zeros(nc))
         child.append([-1] * nc)
         total.append(0)
+        nchild.append(nc)
+        pn.append(pri.copy())
+        qs.append(np.full(nc, -math.inf))
         depth_of.append(depth)
         return len(states) - 1
 
@@ -271,17 +278,19 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
             break
         node = 0
         path = []
+        if hi > lo:
+            inv = 1.0 / (hi - lo)
         while True:
-            nv = visits[node]
-            if len(nv) == 1:
+            if nchild[node] == 1:
                 j = 0
             else:
-                score = (c_puct * math.sqrt(total[node] + 1)) * prior_l[node] / (1.0 + nv)
+                score = (c_puct * math.sqrt(total[node] + 1)) * pn[node]
                 if total[node]:
-                    q = rew[node] + gamma * wsum[node] / np.maximum(nv, 1.0)
                     if hi > lo:
-                        q = (q - lo) / (hi - lo)
-                    score += np.where(nv > 0, q, 0.0)
+                        score += np.maximum(qs[node] - lo, 0.0) * inv
+                    else:  # MuZero: raw values until two different ones were seen
+                        qn = qs[node]
+                        score += np.where(qn > -math.inf, qn, 0.0)
                 j = int(score.argmax())
             path.append((node, j))
             nxt = child[node][j]
@@ -305,6 +314,8 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
             total[nd] += 1
             rj = rew[nd][jj]
             q = rj + gamma * wsum[nd][jj] / nvv[jj]
+            qs[nd][jj] = q
+            pn[nd][jj] = prior_l[nd][jj] / (1.0 + nvv[jj])
             if q < lo:
                 lo = q
             if q > hi:

@@ -28,9 +28,9 @@ from .features import FeatureContext
 class ExpertConfig:
     """Weights of the expert's action score (see the module docstring)."""
 
-    occupied_penalty: float = 0.7
-    wait_penalty: float = 0.2
-    noise: float = 0.9
+    occupied_penalty: float = 2.0
+    wait_penalty: float = 2.0
+    noise: float = 3.0
 
     def __post_init__(self) -> None:
         for name in ("occupied_penalty", "noise"):

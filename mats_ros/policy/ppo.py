@@ -49,7 +49,7 @@ def ppo_loss(logits: torch.Tensor, values: torch.Tensor, actions: torch.Tensor, 
     with torch.no_grad():
         clipfrac = ((ratio - 1).abs() > clip).float().mean()
         approx_kl = (old_logp - logp).mean()
-    return loss, {"losses/policy": float(pg), "losses/value": float(v_loss), "entropy": float(entropy),
+    return loss, {"losses/policy": pg.item(), "losses/value": v_loss.item(), "entropy": entropy.item(),
                   "losses/clipfrac": float(clipfrac), "losses/approx_kl": float(approx_kl)}
 
 
@@ -64,5 +64,5 @@ def imitation_loss(logits: torch.Tensor, values: torch.Tensor, target_probs: tor
     with torch.no_grad():
         entropy = -(logp_all.exp() * logp_all).sum(-1).mean()
         agree = (logits.argmax(-1) == target_probs.argmax(-1)).float().mean()
-    return loss, {"losses/bc": float(ce), "losses/value": float(v_loss), "entropy": float(entropy),
+    return loss, {"losses/bc": ce.item(), "losses/value": v_loss.item(), "entropy": float(entropy),
                   "losses/bc_argmax_agree": float(agree)}

@@ -1,10 +1,13 @@
 """The DDS environment of one fleet run: its own domain, log directory, loopback-only transport.
 
-Every process a run starts gets ``ROS_DOMAIN_ID``, ``ROS_LOG_DIR``,
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a generated Fast DDS profile that uses only
-UDPv4 on 127.0.0.1: no shared-memory transport (so a killed process leaves nothing in
-``/dev/shm``), no traffic on the network interface, and initial peers on 127.0.0.1 probed for
-``max_participants`` participants (Fast DDS's LOCALHOST default stops at 32). Plain Python.
+Every process a run starts gets ``ROS_DOMAIN_ID``, ``ROS_LOG_DIR`` and a generated Fast DDS
+profile that uses only UDPv4 on 127.0.0.1: no shared-memory transport (so a killed process
+leaves nothing in ``/dev/shm``), no socket on the network interface, and initial peers on
+127.0.0.1 probed for ``max_participants`` participants (rmw's LOCALHOST mode stops at 32).
+With the profile, ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is ``SYSTEM_DEFAULT``: measured here, the
+``LOCALHOST`` setting makes rmw_fastrtps replace the profile's transports with its own
+(shared memory plus UDP, one socket on the network interface). Without a profile it is
+``LOCALHOST``. Plain Python.
 """
 
 from __future__ import annotations
@@ -67,7 +70,7 @@ def run_env(domain_id: int, log_dir: Path, profile: Optional[Path],
     env.update({
         "ROS_DOMAIN_ID": str(int(domain_id)),
         "ROS_LOG_DIR": str(log_dir),
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST" if profile is None else "SYSTEM_DEFAULT",
         "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
         "PYTHONUNBUFFERED": "1",
     })

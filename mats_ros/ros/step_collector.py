@@ -43,6 +43,7 @@ class StepCollector:
         self.num_robots = int(num_robots)
         self.deadline_s = float(deadline_s)
         self.step: Optional[int] = None
+        self.current = 0  # the open step, or the next one to open
         self._opened_at = 0.0
         self._moves: dict[int, Move] = {}
         self._response_ms: list[float] = []
@@ -55,7 +56,9 @@ class StepCollector:
         """Start collecting moves for ``step`` (the observations of ``step`` go out now)."""
         if self.step is not None:
             raise RuntimeError(f"step {self.step} is still open")
-        self.step, self._opened_at = int(step), float(now)
+        if step < self.current:
+            raise ValueError(f"step {step} was already collected (next is {self.current})")
+        self.step, self.current, self._opened_at = int(step), int(step), float(now)
         self._moves, self._response_ms = {}, []
 
     def offer(self, topic_robot: int, text, now: float) -> Union[Move, Rejection]:
@@ -67,10 +70,11 @@ class StepCollector:
             return Rejection("unknown_robot", "robot", f"robot {move.robot} is not in this fleet (0..{self.num_robots - 1})")
         if move.robot != topic_robot:
             return Rejection("wrong_robot", "robot", f"move of robot {move.robot} on robot {topic_robot}'s topic")
-        if self.step is None or move.step < self.step:
-            return Rejection("stale_step", "step", f"move for step {move.step}, the world is at step {self.step}")
-        if move.step > self.step:
-            return Rejection("future_step", "step", f"move for step {move.step}, the world is at step {self.step}")
+        if move.step < self.current:
+            return Rejection("stale_step", "step", f"move for step {move.step}, the world is at step {self.current}")
+        if move.step > self.current or self.step is None:
+            state = "at" if self.step is not None else "about to open"
+            return Rejection("future_step", "step", f"move for step {move.step}, the world is {state} step {self.current}")
         if move.robot in self._moves:
             return Rejection("duplicate_move", "robot", f"robot {move.robot} already moved in step {self.step}")
         self._moves[move.robot] = move
@@ -102,4 +106,5 @@ class StepCollector:
         decision = tuple(m.decision_ms for m in self._moves.values() if m.decision_ms is not None)
         closed = ClosedStep(self.step, actions, missed, decision, tuple(self._response_ms))
         self.step = None
+        self.current += 1
         return closed

@@ -1,0 +1,186 @@
+"""The ``mats-lp`` planners: one robot's IMDP + multi-agent neural MCTS, observation -> move.
+
+Registered names:
+- ``mats-lp``: the paper's planner (CostTracer priors and values, ``K = 3``, 250 expansions).
+- ``mats-lp-random-policy``: ablation, uniform priors, random moves for the non-branching
+  robots and random-rollout values instead of the network.
+- ``mats-lp-no-proximal``: ablation, ``K = 1`` (only the planning robot branches).
+
+Config keys (CLI ``--planner-config`` / ROS parameters): every :class:`MatsLpConfig` field
+(``expansions``, ``time_budget_ms``, ``planning_agents``, ``c_puct``, ...), plus ``weights``
+(a CostTracer checkpoint to load instead of the shipped one). Strings are parsed
+(``"250"``, ``"0.6"``, ``"true"``, ``"none"``), so CLI values can be passed as they come.
+
+Memory: the planner keeps its own ``d_best`` (the smallest distance to the current goal since it
+was assigned), reset when ``observation.goal_index`` changes. Nothing else survives a step.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import fields, replace
+from typing import Any, Optional, Sequence, Union, get_args, get_origin
+
+import numpy as np
+
+from ..core.distances import CostToGo
+from ..core.grid import GridMap
+from ..core.observation import Observation
+from .imdp import Imdp, MapContext
+from .mcts import Evaluator, MatsLpConfig, SearchResult, run_lockstep, search, search_coroutine
+
+# Map-wide precomputation shared by every planner of one world (keyed by its CostToGo): a pure
+# memo (padded fields, action tables), never behaviour.
+_CONTEXTS: "weakref.WeakKeyDictionary[CostToGo, tuple]" = weakref.WeakKeyDictionary()
+_EVALUATORS: dict[Optional[str], Evaluator] = {}
+
+
+def shared_contexts(grid: GridMap, cost_to_go: CostToGo | None, obs_radius: int) -> tuple:
+    """``(MapContext, FeatureContext)`` for ``grid``, shared through ``cost_to_go`` when given."""
+    from ..policy.features import FeatureContext
+
+    if cost_to_go is None:
+        ctg = CostToGo(grid)
+        return MapContext(grid, ctg, obs_radius), FeatureContext(grid, obs_radius, ctg)
+    got = _CONTEXTS.get(cost_to_go)
+    if got is None or got[0].radius != obs_radius:
+        got = (MapContext(grid, cost_to_go, obs_radius), FeatureContext(grid, obs_radius, cost_to_go))
+        _CONTEXTS[cost_to_go] = got
+    return got
+
+
+def default_evaluator(weights: Optional[str] = None) -> Evaluator:
+    """The shipped CostTracer evaluator (or the checkpoint ``weights``), loaded once per process."""
+    ev = _EVALUATORS.get(weights)
+    if ev is None:
+        from ..policy import evaluator as policy_evaluator
+
+        ev = policy_evaluator.load_evaluator(weights) if weights else policy_evaluator.load_evaluator()
+        _EVALUATORS[weights] = ev
+    return ev
+
+
+class MatsLpPlanner:
+    """One robot's MATS-LP planner (see the module docstring).
+
+    Args:
+        grid: the static map.
+        robot: this robot's id (only for logs).
+        config: :class:`MatsLpConfig`.
+        rng: this robot's generator (used by the random-policy ablation).
+        cost_to_go: a shared :class:`CostToGo` (shares precomputation between planners).
+        evaluator: ``features [B,2,m,m] -> (probs [B,5], values [B])``; default: the shipped
+            CostTracer (not loaded for ``policy="random"``).
+    """
+
+    def __init__(self, grid: GridMap, robot: int, config: MatsLpConfig, rng: np.random.Generator,
+                 cost_to_go: CostToGo | None = None, evaluator: Evaluator | None = None,
+                 weights: Optional[str] = None):
+        self.grid = grid
+        self.robot = robot
+        self.config = config
+        self.rng = rng
+        self.map_ctx, self.feature_ctx = shared_contexts(grid, cost_to_go, config.obs_radius)
+        if evaluator is None and config.policy == "cost-tracer":
+            evaluator = default_evaluator(weights)
+        self.evaluator = evaluator
+        self._goal_index: Optional[int] = None
+        self._goal = None
+        self.d_best: Optional[int] = None
+        self.last_result: Optional[SearchResult] = None
+
+    def _model(self, observation: Observation) -> Imdp:
+        if observation.obs_radius != self.config.obs_radius:
+            raise ValueError(f"observation obs_radius {observation.obs_radius} != config obs_radius "
+                             f"{self.config.obs_radius}")
+        d_now = self.map_ctx.cost_to_go.distance(observation.position, observation.goal)
+        if observation.goal_index != self._goal_index or observation.goal != self._goal or self.d_best is None:
+            self._goal_index, self._goal, self.d_best = observation.goal_index, observation.goal, d_now
+        self.d_best = min(self.d_best, d_now)
+        c = self.config
+        return Imdp.from_observation(self.map_ctx, observation, self.d_best, c.imdp_radius, c.reward, c.on_goal)
+
+    def decide(self, observation: Observation) -> SearchResult:
+        """The full search result for this observation (``act`` returns its ``action``)."""
+        result = search(None, self._model(observation), self.evaluator, self.config, self.rng, self.feature_ctx)
+        self.last_result = result
+        return result
+
+    def act(self, observation: Observation) -> int:
+        return self.decide(observation).action
+
+    @classmethod
+    def act_batch(cls, planners: Sequence["MatsLpPlanner"], observations: Sequence[Observation]) -> list[int]:
+        """All robots' moves, their trees advanced in lockstep with one evaluator call per round.
+
+        Decides exactly as ``act`` for a row-wise deterministic evaluator. Planners with a time
+        budget, different evaluators or maps decide one by one.
+        """
+        first = planners[0] if planners else None
+        same = first is not None and all(
+            p.evaluator is first.evaluator and p.feature_ctx is first.feature_ctx for p in planners)
+        if not same or any(p.config.time_budget_ms is not None for p in planners):
+            return [p.act(o) for p, o in zip(planners, observations)]
+        gens = [search_coroutine(p._model(o), p.config, p.rng) for p, o in zip(planners, observations)]
+        results = run_lockstep(gens, first.evaluator, first.feature_ctx)
+        for p, r in zip(planners, results):
+            p.last_result = r
+        return [r.action for r in results]
+
+
+# ----------------------------------------------------------------------------- config parsing
+
+def config_from_options(options: dict[str, Any], base: MatsLpConfig = MatsLpConfig()) -> MatsLpConfig:
+    """A :class:`MatsLpConfig` from ``base`` and option overrides (strings are parsed)."""
+    known = {f.name: f for f in fields(MatsLpConfig)}
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        raise ValueError(f"unknown mats-lp option(s) {unknown}; known: {sorted(known) + ['weights']}")
+    parsed = {k: _parse(k, v, known[k].type) for k, v in options.items()}
+    return replace(base, **parsed)
+
+
+def _parse(name: str, value: Any, annotation: Union[type, str]) -> Any:
+    if not isinstance(value, str):
+        return value
+    text = value.strip()
+    kind = str(annotation)
+    if text.lower() in ("none", "null", "") and "Optional" in kind:
+        return None
+    try:
+        if "bool" in kind:
+            if text.lower() in ("true", "1", "yes", "on"):
+                return True
+            if text.lower() in ("false", "0", "no", "off"):
+                return False
+            raise ValueError
+        if "int" in kind:
+            return int(text)
+        if "float" in kind:
+            return float(text)
+    except ValueError:
+        raise ValueError(f"MatsLpConfig.{name}: cannot read {value!r} as {kind}") from None
+    return text
+
+
+_VARIANTS = {
+    "mats-lp": ({}, "MATS-LP: IMDP + multi-agent neural MCTS guided by CostTracer (paper defaults)"),
+    "mats-lp-random-policy": ({"policy": "random"},
+                              "MATS-LP ablation: uniform priors and random-rollout values instead of CostTracer"),
+    "mats-lp-no-proximal": ({"planning_agents": 1}, "MATS-LP ablation: only the planning robot branches (K = 1)"),
+}
+
+
+def _factory(variant: dict[str, Any]):
+    def make(grid: GridMap, robot: int, config: dict[str, Any], rng: np.random.Generator,
+             cost_to_go: CostToGo | None = None) -> MatsLpPlanner:
+        options = dict(config)
+        weights = options.pop("weights", None)
+        cfg = config_from_options({**variant, **options})
+        return MatsLpPlanner(grid, robot, cfg, rng, cost_to_go, weights=weights)
+    return make
+
+
+def register_planners(register) -> None:
+    for name, (variant, description) in _VARIANTS.items():
+        register(name, description)(_factory(variant))

@@ -1,0 +1,143 @@
+"""Start, watch and stop the processes of one fleet run. Plain Python (subprocess), no rclpy.
+
+A run is one world process plus a few planner processes, each hosting a contiguous block of
+robots; all get the run's DDS environment (:mod:`mats_ros.ros.dds`). Children are started in
+their own session and, on Linux, get SIGTERM if this process dies, so nothing outlives a run.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Optional
+
+from .dds import domain_id_for, run_env, write_profile
+from .scenario import Scenario
+
+MAX_PARTICIPANTS = 32
+
+
+def split_robots(robots: int, processes: int) -> list[tuple[int, int]]:
+    """``processes`` contiguous ``(first, last)`` blocks covering robots ``0..robots-1``, sizes within one."""
+    if not 1 <= processes <= robots:
+        raise ValueError(f"processes must be in [1, {robots}] for {robots} robots, got {processes}")
+    base, extra = divmod(robots, processes)
+    blocks, start = [], 0
+    for k in range(processes):
+        size = base + (1 if k < extra else 0)
+        blocks.append((start, start + size - 1))
+        start += size
+    return blocks
+
+
+def default_processes(robots: int) -> int:
+    """Planner processes for a fleet: 1 up to 16 robots, then one per 64 robots, at least 2."""
+    if robots <= 16:
+        return 1
+    return max(2, min(MAX_PARTICIPANTS - 1, -(-robots // 64)))
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    os.setsid()
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except OSError:
+            pass
+
+
+@dataclass
+class FleetRun:
+    """The processes of one run. ``workdir`` holds the params file, the DDS profile and the logs."""
+
+    scenario: Scenario
+    domain_id: Optional[int] = None
+    workdir: Optional[Path] = None
+    python: str = sys.executable
+    planners: list[subprocess.Popen] = field(default_factory=list)
+    world: Optional[subprocess.Popen] = None
+    _logs: list[IO] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.workdir = Path(self.workdir or tempfile.mkdtemp(prefix="mats-ros-fleet-"))
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        self.domain_id = self.domain_id or domain_id_for(os.getpid())
+        self.log_dir = self.workdir / "ros_log"
+        self.log_dir.mkdir(exist_ok=True)
+        self.params_file = self.workdir / "scenario.yaml"
+        self.params_file.write_text(self.scenario.to_yaml())
+        self.trajectory_file = self.workdir / "trajectory.json"
+        self.env = run_env(self.domain_id, self.log_dir, write_profile(self.workdir))
+
+    def _spawn(self, cmd: list[str], log_name: str, stdout=None) -> subprocess.Popen:
+        log = open(self.workdir / log_name, "ab")
+        self._logs.append(log)
+        return subprocess.Popen(cmd, env=self.env, stdout=stdout if stdout is not None else log, stderr=log,
+                                stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+
+    def start_planners(self, first: int, last: int) -> subprocess.Popen:
+        """One planner process hosting robots ``first..last``."""
+        cmd = [self.python, "-m", "mats_ros.ros.planner_node", "--robots", f"{first}-{last}",
+               "--ros-args", "--params-file", str(self.params_file)]
+        proc = self._spawn(cmd, f"planner_{first}-{last}.log")
+        self.planners.append(proc)
+        return proc
+
+    def start_world(self, extra_params: Optional[dict] = None, stdout=subprocess.PIPE) -> subprocess.Popen:
+        params = {"trajectory_file": str(self.trajectory_file), "metrics_stdout": True, **(extra_params or {})}
+        cmd = [self.python, "-m", "mats_ros.ros.world_node", "--ros-args", "--params-file", str(self.params_file)]
+        for k, v in params.items():
+            cmd += ["-p", f"{k}:={str(v).lower() if isinstance(v, bool) else v}"]
+        self.world = self._spawn(cmd, "world.log", stdout=stdout)
+        return self.world
+
+    @property
+    def processes(self) -> list[subprocess.Popen]:
+        return [p for p in [self.world, *self.planners] if p is not None]
+
+    def stop(self, proc: subprocess.Popen, grace_s: float = 5.0) -> Optional[int]:
+        """SIGINT, then SIGTERM, then SIGKILL, each after ``grace_s``; the exit code."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            if proc.poll() is not None:
+                break
+            try:
+                proc.send_signal(sig)
+                proc.wait(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                continue
+            except ProcessLookupError:
+                break
+        return proc.poll()
+
+    def stop_all(self, grace_s: float = 5.0) -> None:
+        live = [p for p in self.processes if p.poll() is None]
+        for p in live:
+            try:
+                p.send_signal(signal.SIGINT)
+            except ProcessLookupError:
+                pass
+        for p in live:
+            try:
+                p.wait(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                self.stop(p, grace_s)
+        for log in self._logs:
+            log.close()
+        self._logs.clear()
+
+    def cpu_seconds(self) -> float:
+        """User + system CPU of the children reaped so far (``os.times`` of this process)."""
+        t = os.times()
+        return t.children_user + t.children_system
+
+    def log_tail(self, name: str, lines: int = 20) -> str:
+        path = self.workdir / name
+        if not path.exists():
+            return ""
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])

@@ -1,0 +1,163 @@
+"""``world_simulator``: the world node. Publishes the map, each robot's goal and observation,
+collects the moves of every step until the deadline, applies them, publishes fleet metrics.
+
+The step protocol lives in :class:`~mats_ros.ros.coordinator.FleetCoordinator` (plain Python);
+this file only wires it to topics. See docs/FLEET.md.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rcl_interfaces.msg import ParameterDescriptor
+from std_msgs.msg import Float64, String
+
+from ..core.maps import load_map
+from . import map_codec, qos, topics
+from .codecs import Rejection
+from .coordinator import FleetCoordinator
+from .fleet_adapter import SimulatedFleet
+from .scenario import Scenario
+from .spin import make_executor, spin_until
+
+SCENARIO_DEFAULTS = Scenario().ros_parameters()
+NODE_DEFAULTS = {"start_timeout_s": 60.0, "trajectory_file": "", "metrics_stdout": False}
+
+
+class WorldSimulator(Node):
+    def __init__(self, **kwargs):
+        super().__init__("world_simulator", **kwargs)
+        any_type = ParameterDescriptor(dynamic_typing=True)  # validated by Scenario, e.g. deadline_s: 2
+        values = {k: self.declare_parameter(k, v, any_type).value
+                  for k, v in {**SCENARIO_DEFAULTS, **NODE_DEFAULTS}.items()}
+        self.scenario = Scenario.from_params({k: values[k] for k in SCENARIO_DEFAULTS})
+        self.start_timeout_s = float(values["start_timeout_s"])
+        self.trajectory_file = str(values["trajectory_file"])
+        self.metrics_stdout = bool(values["metrics_stdout"])
+        sc = self.scenario
+        grid = load_map(sc.map)
+        self.coordinator = FleetCoordinator(SimulatedFleet(grid, sc.robots, sc.seed, sc.steps, sc.obs_radius),
+                                            sc.steps, sc.deadline_s, sc.obs_radius)
+        self.finished = False
+        n = sc.robots
+        self.map_pub = self.create_publisher(type(map_codec.to_msg(grid)), topics.MAP, qos.MAP)
+        self.throughput_pub = self.create_publisher(Float64, topics.THROUGHPUT, qos.FLEET)
+        self.metrics_pub = self.create_publisher(String, topics.METRICS, qos.FLEET)
+        self.obs_pubs = [self.create_publisher(String, topics.robot_topic(i, "observation"), qos.LATCHED) for i in range(n)]
+        self.goal_pubs = [self.create_publisher(String, topics.robot_topic(i, "goal"), qos.LATCHED) for i in range(n)]
+        self.move_subs = [self.create_subscription(String, topics.robot_topic(i, "move"),
+                                                   lambda msg, i=i: self._on_move(i, msg), qos.MOVE_READER)
+                          for i in range(n)]
+        self.map_pub.publish(map_codec.to_msg(grid))
+        self._started_waiting = time.monotonic()
+        self._last_report = 0.0
+        self._wait_timer = self.create_timer(0.1, self._wait_for_planners)
+        self._deadline_timer = None
+        if sc.deadline_s > 0:
+            self._deadline_timer = self.create_timer(sc.deadline_s, self._on_deadline)
+            self._deadline_timer.cancel()
+        self.get_logger().info(f"{sc.robots} robots on {grid.name} ({grid.height}x{grid.width}), {sc.steps} steps, "
+                               f"seed {sc.seed}, deadline {sc.deadline_s or 'none'}; waiting for planners")
+
+    def _wait_for_planners(self) -> None:
+        ready = sum(1 for pub, sub in zip(self.obs_pubs, self.move_subs)
+                    if pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0)
+        waited = time.monotonic() - self._started_waiting
+        timed_out = self.start_timeout_s > 0 and waited >= self.start_timeout_s
+        if ready < len(self.obs_pubs) and not timed_out:
+            if waited - self._last_report >= 2.0:
+                self._last_report = waited
+                self.get_logger().info(f"{ready}/{len(self.obs_pubs)} planners connected")
+            return
+        self._wait_timer.cancel()
+        if ready < len(self.obs_pubs):
+            self.get_logger().warning(f"starting with {ready}/{len(self.obs_pubs)} planners after {waited:.1f} s")
+        self._begin_step()
+
+    def _begin_step(self) -> None:
+        out = self.coordinator.begin_step(time.monotonic())
+        for robot, text in out.goals:
+            self.goal_pubs[robot].publish(String(data=text))
+        for robot, text in out.observations:
+            self.obs_pubs[robot].publish(String(data=text))
+        if self._deadline_timer is not None:
+            self._deadline_timer.reset()
+
+    def _on_move(self, robot: int, msg: String) -> None:
+        verdict = self.coordinator.offer(robot, msg.data, time.monotonic())
+        if isinstance(verdict, Rejection):
+            self.get_logger().warning(f"rejected a payload on {topics.robot_topic(robot, 'move')}: {verdict}")
+        elif self.coordinator.collector.complete:
+            self._finish_step()
+
+    def _on_deadline(self) -> None:
+        self._deadline_timer.cancel()
+        if self.coordinator.step_open:
+            self._finish_step()
+
+    def _finish_step(self) -> None:
+        if self._deadline_timer is not None:
+            self._deadline_timer.cancel()
+        metrics = self.coordinator.finish_step(time.monotonic())
+        if metrics["missed_last_step"]:
+            self.get_logger().warning(f"step {metrics['step'] - 1}: no move from robot(s) "
+                                      f"{metrics['missed_last_step']} by the deadline; they wait")
+        self._publish_metrics(final=False)
+        if self.coordinator.done:
+            self._publish_metrics(final=True)
+            self.write_trajectory()
+            self.finished = True
+        else:
+            self._begin_step()
+
+    def _publish_metrics(self, final: bool) -> None:
+        text = self.coordinator.metrics_json(final=final)
+        self.throughput_pub.publish(Float64(data=float(self.coordinator.metrics.throughput)))
+        self.metrics_pub.publish(String(data=text))
+        if self.metrics_stdout:
+            print(text, flush=True)
+
+    def write_trajectory(self) -> None:
+        if not self.trajectory_file:
+            return
+        c = self.coordinator
+        doc = {"scenario": self.scenario.ros_parameters(), "positions": [p.tolist() for p in c.trajectory],
+               "executed": [a.tolist() for a in c.executed], "summary": c.summary()}
+        path = Path(self.trajectory_file)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(json.dumps(doc, separators=(",", ":")))
+        tmp.replace(path)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = WorldSimulator()
+        executor = make_executor()
+        executor.add_node(node)
+        spin_until(executor, lambda: node.finished)
+        spin_until(executor, lambda: False, timeout_s=0.3, tick_s=0.05)  # let the final messages out
+        return 0 if node.finished else 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        if node is not None:
+            print(f"world_simulator: stopped at step {node.coordinator.metrics.step}", file=sys.stderr)
+            node.write_trajectory()
+        return 0
+    except ValueError as exc:  # a bad scenario parameter or map
+        print(f"world_simulator: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
