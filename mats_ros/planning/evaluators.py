@@ -5,7 +5,7 @@ only the feature channels and have answers a test can work out by hand:
 
 - :class:`UniformEvaluator`: probabilities ``1/5``, value ``value``.
 - :class:`ShortestPathEvaluator`: prefers the neighbour with the highest cost-channel value
-  (the one closest to the goal) that holds no robot; value = ``scale`` times the cost channel
+  (the one closest to the goal) that holds no robot, waiting just below the worst free one; value = ``scale`` times the cost channel
   at the best neighbour (in ``[0, scale]``).
 """
 
@@ -53,9 +53,9 @@ class ShortestPathEvaluator:
         free = (cost >= 0) & (f[:, 0, rows[1:], cols[1:]] < 0.5)  # no obstacle, no robot
         logits = np.full((b, NUM_ACTIONS), -4.0)
         logits[:, 1:] = np.where(free, self.sharpness * cost, -4.0)
-        # waiting is worth as much as the worst free neighbour (0 when none is free)
+        # waiting is worth a bit less than the worst free neighbour (0 when none is free)
         worst = np.min(np.where(free, self.sharpness * cost, np.inf), axis=1)
-        logits[:, 0] = np.where(np.isfinite(worst), worst, 0.0)
+        logits[:, 0] = np.where(np.isfinite(worst), worst - 1.0, 0.0)
         logits -= logits.max(axis=1, keepdims=True)
         p = np.exp(logits)
         p /= p.sum(axis=1, keepdims=True)

@@ -14,11 +14,16 @@ over robots divided by the number of IMDP robots. Robots other than the planner 
 ``d_best`` = their current distance (their history is not observable).
 
 Strict partial observability: when a simulated robot reaches its goal, its next goal is
-unknown. With ``on_goal="freeze"`` (the default) it earns the reward, then waits on its goal for
-the rest of the simulation and keeps, as its value, the one it had in the state before (its
-estimate of what is left to earn once it gets a new goal); the network is not asked about it
-again. With ``on_goal="continue"`` it keeps its old goal and goes on being simulated by the
-policy (it can earn nothing more: ``d_best`` is 0).
+unknown. It earns the reward, and the search (:mod:`.mcts`) pays at once, as its final value,
+the value it had in the state before (its estimate of what is left to earn once it gets a new
+goal); the network is not asked about it again. Then, by ``on_goal``:
+
+- ``"vanish"`` (default): it leaves the IMDP; its cell is free for the others. In the world it
+  gets a new goal and moves on, to where the planner cannot know.
+- ``"freeze"``: it waits on its goal for the rest of the simulation (an obstacle for the
+  others). Measured worse: a robot next to its goal may then wait so as not to block others.
+- ``"continue"``: it keeps its old goal and goes on being simulated by the policy (it earns
+  nothing more: ``d_best`` is 0); the network is asked about it as about anyone.
 
 States are small tuples of flat cell ids on the map padded by ``R`` blocked cells
 (``id = (row + R) * (W + 2R) + col + R``), cheap to hash and copy.
@@ -37,7 +42,7 @@ from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
 from .fast_rules import resolve_few
 
-ON_GOAL_CHOICES = ("freeze", "continue")
+ON_GOAL_CHOICES = ("vanish", "freeze", "continue")
 
 #: A robot's local situation, everything its CostTracer features depend on:
 #: ``(centre_row, centre_col, goal_row, goal_col, d_best, occupied)`` where ``occupied`` is the
@@ -50,7 +55,7 @@ class ImdpState(NamedTuple):
 
     cells: tuple[int, ...]      # flat padded cell ids
     d_best: tuple[int, ...]     # best distance to the goal so far
-    frozen: tuple[bool, ...]    # reached its goal inside the IMDP (on_goal="freeze")
+    frozen: tuple[bool, ...]    # reached its goal inside the IMDP ("vanish"/"freeze": out of play)
 
 
 class MapContext:
@@ -75,6 +80,14 @@ class MapContext:
         self._fields: dict[int, list[int]] = {}
         self._allowed: dict[int, tuple[int, ...]] = {}
         self._joint: dict[tuple, np.ndarray] = {}
+        #: flat-id differences of the cells inside a robot's window
+        offsets = [dr * self.wp + dc for dr in range(-r, r + 1) for dc in range(-r, r + 1)]  # row-major
+        self.window_offsets = frozenset(offsets)
+        self._window_flat = np.array(offsets, dtype=np.int64)
+        self._window_index = {o: i for i, o in enumerate(offsets)}
+        self._slot: dict[int, int] = {}
+        self._bank = np.empty((0, (h + 2 * r) * self.wp), dtype=np.int32)
+        self._bank_used = 0
 
     def flat(self, cell: Cell) -> int:
         return (int(cell[0]) + self.radius) * self.wp + int(cell[1]) + self.radius
@@ -88,10 +101,57 @@ class MapContext:
         key = self.flat(goal)
         f = self._fields.get(key)
         if f is None:
-            r = self.radius
-            f = np.pad(self.cost_to_go.field(goal), r, constant_values=UNREACHABLE).ravel().tolist()
-            self._fields[key] = f
+            self._add_field(key, goal)
+            f = self._fields[key]
         return f
+
+    def _add_field(self, key: int, goal: Cell) -> None:
+        row = np.pad(self.cost_to_go.field(goal), self.radius, constant_values=UNREACHABLE).ravel()
+        if self._bank_used == len(self._bank):
+            grown = np.empty((max(16, 2 * len(self._bank)), len(row)), dtype=np.int32)
+            grown[:self._bank_used] = self._bank[:self._bank_used]
+            self._bank = grown
+        self._bank[self._bank_used] = row
+        self._slot[key] = self._bank_used
+        self._bank_used += 1
+        self._fields[key] = row.tolist()
+
+    def features(self, keys: Sequence[tuple]) -> np.ndarray:
+        """``float32 [B, 2, m, m]`` CostTracer features of situation keys (see
+        :meth:`Imdp.situation_keys`); the same numbers as :func:`mats_ros.policy.features.features_batch`
+        (a test holds them equal), computed on flat ids without building occupancy maps."""
+        from ..policy.features import BLOCKED_VALUE, progress_signal
+
+        b = len(keys)
+        m = 2 * self.radius + 1
+        out = np.zeros((b, 2, m * m), dtype=np.float32)
+        if b == 0:
+            return out.reshape(b, 2, m, m)
+        slots = np.fromiter((self._slot[k[0]] for k in keys), dtype=np.int64, count=b)
+        cells = np.fromiter((k[1] for k in keys), dtype=np.int64, count=b)
+        d_best = np.fromiter((k[2] for k in keys), dtype=np.int64, count=b)
+        d = self._bank[slots[:, None], cells[:, None] + self._window_flat[None, :]]  # int32 [B, m*m]
+        valid = d < UNREACHABLE
+        big = np.int32(UNREACHABLE)
+        d_min = np.where(valid, d, big).min(axis=1)
+        d_max = np.where(valid, d, -1).max(axis=1)
+        span = (d_max - d_min).astype(np.float32)
+        span[span <= 0] = 1.0
+        cost = (d_max[:, None] - d).astype(np.float32) / span[:, None]
+        np.copyto(cost, np.float32(BLOCKED_VALUE), where=~valid)
+        centre = (m * m) // 2
+        cost[:, centre] = progress_signal(d[:, centre], d_best)
+        out[:, 1] = cost
+        index = self._window_index
+        rows, cols = [], []
+        for i, k in enumerate(keys):
+            c = k[1]
+            for v in k[3]:
+                rows.append(i)
+                cols.append(index[v - c])
+        flat = out.reshape(b, 2 * m * m)  # channel 0 = the first m*m entries of a row
+        flat[np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64)] = 1.0
+        return out.reshape(b, 2, m, m)
 
     def allowed(self, cell: int) -> tuple[int, ...]:
         """Actions from flat cell ``cell`` that do not run into an obstacle (wait included)."""
@@ -132,11 +192,11 @@ class Imdp:
         robots: ``[(cell, goal), ...]``, planning robot first (see :func:`imdp_robots`).
         d_best_self: the planning robot's best distance to its goal so far.
         reward: ``r``, per robot that gets strictly closer than its best.
-        on_goal: ``"freeze"`` or ``"continue"`` (module docstring).
+        on_goal: ``"vanish"``, ``"freeze"`` or ``"continue"`` (module docstring).
     """
 
     def __init__(self, ctx: MapContext, robots: Sequence[tuple[Cell, Cell]], d_best_self: int,
-                 reward: float = 0.1, on_goal: str = "freeze"):
+                 reward: float = 0.1, on_goal: str = "vanish"):
         if on_goal not in ON_GOAL_CHOICES:
             raise ValueError(f"on_goal must be one of {ON_GOAL_CHOICES}, got {on_goal!r}")
         self.ctx = ctx
@@ -147,13 +207,17 @@ class Imdp:
         cells = tuple(ctx.flat(p) for p, _ in robots)
         d_now = [self.dist[u][cells[u]] for u in range(self.n)]
         d_best = [min(int(d_best_self), d_now[0])] + d_now[1:]
+        # A goal can be drawn onto the cell a robot stands on (POGEMA's marked-map quirk); the
+        # world counts it once the robot stays, so staying must earn the reward here too.
+        d_best = [max(d, 1) for d in d_best]
         self.reward_share = float(reward) / self.n
-        self.freeze = on_goal == "freeze"
+        self.freeze = on_goal != "continue"
+        self.vanish = on_goal == "vanish"
         self.root = ImdpState(cells, tuple(d_best), (False,) * self.n)
 
     @classmethod
     def from_observation(cls, ctx: MapContext, observation: Observation, d_best_self: int,
-                         imdp_radius: int = 5, reward: float = 0.1, on_goal: str = "freeze") -> "Imdp":
+                         imdp_radius: int = 5, reward: float = 0.1, on_goal: str = "vanish") -> "Imdp":
         return cls(ctx, imdp_robots(ctx, observation, imdp_radius), d_best_self, reward, on_goal)
 
     # ------------------------------------------------------------------ dynamics
@@ -165,10 +229,21 @@ class Imdp:
         """
         ctx = self.ctx
         frozen = state.frozen
-        acts = [0 if f else a for a, f in zip(actions, frozen)]
-        done = resolve_few(ctx.blocked, ctx.wp, state.cells, acts)
         delta = ctx.delta
-        cells = tuple(c + delta[a] for c, a in zip(state.cells, done))
+        if not any(frozen):
+            done = resolve_few(ctx.blocked, ctx.wp, state.cells, actions)
+            cells = tuple([c + delta[a] for c, a in zip(state.cells, done)])
+        elif self.vanish:  # gone robots take no part in the step
+            live = [u for u in range(self.n) if not frozen[u]]
+            done = resolve_few(ctx.blocked, ctx.wp, [state.cells[u] for u in live], [actions[u] for u in live])
+            nxt = list(state.cells)
+            for u, a in zip(live, done):
+                nxt[u] += delta[a]
+            cells = tuple(nxt)
+        else:
+            acts = [0 if f else a for a, f in zip(actions, frozen)]
+            done = resolve_few(ctx.blocked, ctx.wp, state.cells, acts)
+            cells = tuple([c + delta[a] for c, a in zip(state.cells, done)])
         d_best = list(state.d_best)
         gained = 0
         newly = ()
@@ -194,26 +269,45 @@ class Imdp:
 
     # ------------------------------------------------------------------ what the policy sees
 
-    def situations(self, state: ImdpState, robots: Sequence[int]) -> list[Situation]:
-        """The local :data:`Situation` of each robot in ``robots`` (hashable: the cache key)."""
-        ctx = self.ctx
-        wp, rad = ctx.wp, ctx.radius
-        rcs = [divmod(c, wp) for c in state.cells]
+    def situation_keys(self, state: ImdpState, robots: Sequence[int]) -> list[tuple]:
+        """A hashable key per robot in ``robots``: everything its features depend on.
+
+        ``(goal, cell, d_best', occupied)`` in flat ids, ``occupied`` = the cells of the IMDP
+        robots inside its window, sorted (itself included), ``d_best'`` = ``d_best``
+        raised to ``d_now - 63`` (the features see only ``min(d_now - d_best + 1, 64)``).
+        """
+        cells = state.cells
+        if self.vanish and any(state.frozen):
+            present = [c for c, f in zip(cells, state.frozen) if not f]
+        else:
+            present = cells
+        window = self.ctx.window_offsets
         out = []
         for u in robots:
-            r0, c0 = rcs[u]
-            occ = tuple(sorted((r - rad, c - rad) for r, c in rcs if -rad <= r - r0 <= rad and -rad <= c - c0 <= rad))
-            d_now = self.dist[u][state.cells[u]]
-            # the features see d_best only through min(d_now - d_best + 1, 64)
-            d_best = max(state.d_best[u], d_now - 63)
+            cu = cells[u]
+            occ = tuple(sorted([cv for cv in present if cv - cu in window]))
+            d_now = self.dist[u][cu]
+            db = state.d_best[u]
+            if db < d_now - 63:
+                db = d_now - 63
+            out.append((self.goal_flat[u], cu, db, occ))
+        return out
+
+    def situations_of(self, state: ImdpState, keyed: Sequence[tuple[int, tuple]]) -> list[Situation]:
+        """:data:`Situation` records (map coordinates) of ``[(robot, key), ...]``."""
+        rc = self.ctx.rc
+        out = []
+        for u, (_, cu, db, occ) in keyed:
+            r, c = rc(cu)
             g = self.goals[u]
-            out.append((r0 - rad, c0 - rad, g[0], g[1], d_best, occ))
+            out.append((r, c, g[0], g[1], db, tuple(rc(v) for v in occ)))
         return out
 
     # ------------------------------------------------------------------ rollouts (random-policy ablation)
 
     def rollout_value(self, state: ImdpState, rng: np.random.Generator, depth: int, gamma: float) -> float:
-        """Discounted joint reward of ``depth`` steps of uniformly random moves of every robot."""
+        """Discounted joint reward of ``depth`` steps of uniformly random moves of every robot
+        (the frozen ones' draws are ignored)."""
         total, disc = 0.0, 1.0
         choices = rng.integers(0, NUM_ACTIONS, size=(depth, self.n)).tolist()
         for t in range(depth):
@@ -240,4 +334,4 @@ def situation_features(feature_ctx, situations: Sequence[Situation]) -> np.ndarr
     return features_batch(feature_ctx, centres, goals, d_best, occ, np.arange(b))
 
 
-__all__ = ["ImdpState", "MapContext", "Imdp", "imdp_robots", "situation_features", "Situation", "MOVES"]
+__all__ = ["ImdpState", "MapContext", "Imdp", "imdp_robots", "situation_features", "Situation"]

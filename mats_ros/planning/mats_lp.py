@@ -35,16 +35,16 @@ _CONTEXTS: "weakref.WeakKeyDictionary[CostToGo, tuple]" = weakref.WeakKeyDiction
 _EVALUATORS: dict[Optional[str], Evaluator] = {}
 
 
-def shared_contexts(grid: GridMap, cost_to_go: CostToGo | None, obs_radius: int) -> tuple:
-    """``(MapContext, FeatureContext)`` for ``grid``, shared through ``cost_to_go`` when given."""
-    from ..policy.features import FeatureContext
+def shared_contexts(grid: GridMap, cost_to_go: CostToGo | None, obs_radius: int) -> tuple[MapContext, dict]:
+    """``(MapContext, fleet caches)`` for ``grid``, shared through ``cost_to_go`` when given.
 
+    The fleet caches map an evaluator's ``id`` to its situation cache (``cache="fleet"``).
+    """
     if cost_to_go is None:
-        ctg = CostToGo(grid)
-        return MapContext(grid, ctg, obs_radius), FeatureContext(grid, obs_radius, ctg)
+        return MapContext(grid, CostToGo(grid), obs_radius), {}
     got = _CONTEXTS.get(cost_to_go)
     if got is None or got[0].radius != obs_radius:
-        got = (MapContext(grid, cost_to_go, obs_radius), FeatureContext(grid, obs_radius, cost_to_go))
+        got = (MapContext(grid, cost_to_go, obs_radius), {})
         _CONTEXTS[cost_to_go] = got
     return got
 
@@ -55,7 +55,7 @@ def default_evaluator(weights: Optional[str] = None) -> Evaluator:
     if ev is None:
         from ..policy import evaluator as policy_evaluator
 
-        ev = policy_evaluator.load_evaluator(weights) if weights else policy_evaluator.load_evaluator()
+        ev = policy_evaluator.Evaluator(weights)
         _EVALUATORS[weights] = ev
     return ev
 
@@ -80,10 +80,17 @@ class MatsLpPlanner:
         self.robot = robot
         self.config = config
         self.rng = rng
-        self.map_ctx, self.feature_ctx = shared_contexts(grid, cost_to_go, config.obs_radius)
+        self.map_ctx, fleet = shared_contexts(grid, cost_to_go, config.obs_radius)
         if evaluator is None and config.policy == "cost-tracer":
             evaluator = default_evaluator(weights)
         self.evaluator = evaluator
+        if config.cache == "fleet":
+            # keep the evaluator alive with its cache so its id is never reused
+            self._cache = fleet.setdefault(id(evaluator), ({}, evaluator))[0]
+        elif config.cache == "robot":
+            self._cache = {}
+        else:
+            self._cache = None
         self._goal_index: Optional[int] = None
         self._goal = None
         self.d_best: Optional[int] = None
@@ -100,9 +107,15 @@ class MatsLpPlanner:
         c = self.config
         return Imdp.from_observation(self.map_ctx, observation, self.d_best, c.imdp_radius, c.reward, c.on_goal)
 
+    def _decision_cache(self) -> Optional[dict]:
+        if self._cache is not None and len(self._cache) > self.config.cache_entries:
+            self._cache.clear()
+        return self._cache
+
     def decide(self, observation: Observation) -> SearchResult:
         """The full search result for this observation (``act`` returns its ``action``)."""
-        result = search(None, self._model(observation), self.evaluator, self.config, self.rng, self.feature_ctx)
+        result = search(None, self._model(observation), self.evaluator, self.config, self.rng,
+                        self._decision_cache())
         self.last_result = result
         return result
 
@@ -118,11 +131,12 @@ class MatsLpPlanner:
         """
         first = planners[0] if planners else None
         same = first is not None and all(
-            p.evaluator is first.evaluator and p.feature_ctx is first.feature_ctx for p in planners)
+            p.evaluator is first.evaluator and p.map_ctx is first.map_ctx for p in planners)
         if not same or any(p.config.time_budget_ms is not None for p in planners):
             return [p.act(o) for p, o in zip(planners, observations)]
-        gens = [search_coroutine(p._model(o), p.config, p.rng) for p, o in zip(planners, observations)]
-        results = run_lockstep(gens, first.evaluator, first.feature_ctx)
+        gens = [search_coroutine(p._model(o), p.config, p.rng, None, p._decision_cache())
+                for p, o in zip(planners, observations)]
+        results = run_lockstep(gens, first.evaluator, first.map_ctx)
         for p, r in zip(planners, results):
             p.last_result = r
         return [r.action for r in results]

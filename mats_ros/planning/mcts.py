@@ -18,7 +18,10 @@ keeps flat arrays over its children (prior ``P``, visits ``N``, value sums ``W``
   visits (mctx), so a fresh node picks its highest-prior child first. Ties: lowest index.
 - Leaf value: the CostTracer value heads of the IMDP robots combined by ``value_combine``
   (``mean`` by default, consistent with the joint reward ``r / n``; the paper writes a sum).
-  Frozen robots (reached their goal) keep the value they had (see :mod:`.imdp`).
+  A robot that reaches its goal in the IMDP has an unknown next goal: the edge that takes it
+  there pays, on top of the reward, ``gamma * weight * v`` with ``v`` its value one step
+  before, and it counts 0 in every later leaf (so delaying a goal never looks free, and a
+  finished robot's worth does not decay as the tree deepens below it).
 - Backup: ``G <- R + gamma * G`` along the path, ``W += G``, ``N += 1``.
 - Move: the planning robot's part of the most visited root child (ties: higher prior, then
   lowest index).
@@ -40,10 +43,11 @@ from typing import Any, Callable, Generator, Optional, Sequence
 import numpy as np
 
 from ..core.actions import NUM_ACTIONS
-from .imdp import Imdp, ImdpState, Situation, situation_features, ON_GOAL_CHOICES
+from .imdp import ON_GOAL_CHOICES, Imdp, ImdpState
 
 VALUE_COMBINE_CHOICES = ("mean", "sum")
 POLICY_CHOICES = ("cost-tracer", "random")
+CACHE_CHOICES = ("off", "decision", "robot", "fleet")
 
 
 @dataclass(frozen=True)
@@ -63,11 +67,16 @@ class MatsLpConfig:
         imdp_radius: robots within this many BFS steps of the planner join its IMDP (5).
         obs_radius: ``R`` of the field of view (5, window 11 x 11).
         value_combine: how the IMDP robots' values make a leaf value, ``mean`` or ``sum``.
-        on_goal: what a simulated robot does after reaching its goal, ``freeze`` or ``continue``.
+        on_goal: what a simulated robot does after reaching its goal: ``vanish``, ``freeze`` or
+            ``continue`` (see :mod:`.imdp`).
         policy: ``cost-tracer`` (network priors and values) or ``random`` (uniform priors,
             random moves for the non-branching robots, rollout values): the paper's ablation.
         rollout_depth: steps of a random rollout (``policy="random"`` only).
-        cache: reuse evaluations of repeated local situations within a decision.
+        cache: where evaluations of repeated local situations are reused: ``off``,
+            ``decision`` (within one search), ``robot`` (also across this robot's steps) or
+            ``fleet`` (also across the robots of one in-process fleet). The network is a pure
+            function of the situation, so the scope changes speed, never a decision.
+        cache_entries: a persistent cache is emptied between decisions once it holds this many.
     """
 
     expansions: int = 250
@@ -80,10 +89,11 @@ class MatsLpConfig:
     imdp_radius: int = 5
     obs_radius: int = 5
     value_combine: str = "mean"
-    on_goal: str = "freeze"
+    on_goal: str = "vanish"
     policy: str = "cost-tracer"
     rollout_depth: int = 8
-    cache: bool = True
+    cache: str = "fleet"
+    cache_entries: int = 200_000
 
     def __post_init__(self) -> None:
         def need(name: str, ok: bool, what: str) -> None:
@@ -111,7 +121,8 @@ class MatsLpConfig:
         need("on_goal", self.on_goal in ON_GOAL_CHOICES, f"one of {ON_GOAL_CHOICES}")
         need("policy", self.policy in POLICY_CHOICES, f"one of {POLICY_CHOICES}")
         need("rollout_depth", is_int(self.rollout_depth) and self.rollout_depth >= 0, "an integer >= 0")
-        need("cache", isinstance(self.cache, bool), "true or false")
+        need("cache", self.cache in CACHE_CHOICES, f"one of {CACHE_CHOICES}")
+        need("cache_entries", is_int(self.cache_entries) and self.cache_entries >= 1, "an integer >= 1")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "MatsLpConfig":
@@ -162,7 +173,8 @@ class SearchResult:
 #: ``evaluate(features float32 [B, 2, m, m]) -> (probs float [B, 5], values float [B])``.
 Evaluator = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
-#: Yields the situations it needs, receives ``(probs [B, 5], values [B])``, returns the result.
+#: Yields the situation keys it needs evaluated (:meth:`.imdp.Imdp.situation_keys`), receives
+#: ``(probs [B, 5], values [B])``, returns the result.
 SearchCoroutine = Generator[list, tuple, SearchResult]
 
 
@@ -176,69 +188,86 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
     k = min(config.planning_agents, n)
     gamma, c_puct = float(config.gamma), float(config.c_puct)
     use_net = config.policy == "cost-tracer"
-    mean_value = config.value_combine == "mean"
-    if cache is None or not config.cache:
+    weight = 1.0 / n if config.value_combine == "mean" else 1.0  # per robot value in a leaf value
+    if config.cache == "off":
+        cache = _NoCache()
+    elif cache is None:
         cache = {}
     counters = [0, 0]  # evaluations, cache hits
-    uniform = np.full(NUM_ACTIONS, 1.0 / NUM_ACTIONS)
     arange_k = np.arange(k)[None, :]
+    joint_table = model.ctx.joint_table
 
-    # per node, indexed by node id
+    # Per node (index = node id). A node's children statistics are built the first time the
+    # selection passes through it, so leaves cost only their evaluation. Statistics are plain
+    # lists (cheaper than numpy for one element at a time).
     states: list[ImdpState] = []
+    probs_l: list[np.ndarray] = []   # [n, 5] CostTracer probabilities per robot
     values: list[list[float]] = []   # per robot
-    prox: list[np.ndarray] = []      # int64 [nc, k] branching robots' actions
-    distal: list[tuple] = []         # the other robots' actions
-    prior_l: list[np.ndarray] = []
-    visits: list[np.ndarray] = []
-    wsum: list[np.ndarray] = []
-    rew: list[np.ndarray] = []
-    child: list[list[int]] = []
-    total: list[int] = []
-    nchild: list[int] = []
-    pn: list[np.ndarray] = []        # prior / (1 + N)
-    qs: list[np.ndarray] = []        # R + gamma * W / N, -inf while unvisited
     depth_of: list[int] = []
+    opened: list[bool] = []
+    prox: list = []                  # int64 [nc, k] branching robots' actions
+    distal: list = []                # the other robots' actions (tuple)
+    prior_l: list = []               # [nc] prior
+    visits: list = []                # [nc] N
+    wsum: list = []                  # [nc] W, sum of backed-up values
+    rew: list = []                   # [nc] R, edge reward
+    qraw: list = []                  # [nc] R + gamma * W / N (visited children only)
+    visited: list = []               # indices of visited children, in order of first visit
+    by_prior: list = []              # children by decreasing prior (ties: lowest index)
+    next_new: list = []              # position in by_prior of the best unvisited child
+    child: list = []
+    total: list[int] = []
 
-    def evaluate(state: ImdpState, parent_values: Optional[list[float]]):
+    def evaluate(state: ImdpState):
         """Per-robot probs ``[n, 5]`` and values of ``state`` (generator: may yield a batch)."""
         frozen = state.frozen
         vals = [0.0] * n
         probs = np.empty((n, NUM_ACTIONS))
         if not use_net:
-            probs[:] = uniform
+            probs[:] = 1.0
             return probs, vals
-        live = [u for u in range(n) if not frozen[u]]
-        sits = model.situations(state, live)
+        live = [u for u in range(n) if not frozen[u]] if any(frozen) else range(n)
+        keys = model.situation_keys(state, live)
         missing = []
-        for u, s in zip(live, sits):
-            hit = cache.get(s)
+        for u, key in zip(live, keys):
+            hit = cache.get(key)
             if hit is None:
-                missing.append((u, s))
+                missing.append((u, key))
             else:
                 probs[u], vals[u] = hit
         counters[1] += len(live) - len(missing)
         if missing:
-            p, v = yield [s for _, s in missing]
+            p, v = yield [key for _, key in missing]
             counters[0] += len(missing)
             p = np.asarray(p, dtype=np.float64)
-            v = np.asarray(v, dtype=np.float64)
-            for i, (u, s) in enumerate(missing):
-                entry = (p[i], float(v[i]))
-                cache[s] = entry
+            v = np.asarray(v, dtype=np.float64).tolist()
+            for i, (u, key) in enumerate(missing):
+                entry = (p[i], v[i])
+                cache[key] = entry
                 probs[u], vals[u] = entry
         for u in range(n):
-            if frozen[u]:  # waits for good: a neutral factor 1 in the joint prior
+            if frozen[u]:  # out of play: a neutral factor 1 in the joint prior, value paid already
                 probs[u] = 1.0
-                vals[u] = parent_values[u] if parent_values is not None else 0.0
         return probs, vals
 
-    def add_node(state: ImdpState, probs: np.ndarray, vals: list[float], depth: int, root: bool) -> int:
-        sets = tuple(model.allowed(state, u) for u in range(k))
-        table = model.ctx.joint_table(sets)
+    def add_node(state: ImdpState, probs: np.ndarray, vals: list[float], depth: int) -> int:
+        states.append(state)
+        probs_l.append(probs)
+        values.append(vals)
+        depth_of.append(depth)
+        opened.append(False)
+        for col in (prox, distal, prior_l, visits, wsum, rew, qraw, visited, by_prior, next_new, child):
+            col.append(None)
+        total.append(0)
+        return len(states) - 1
+
+    def open_node(node: int) -> None:
+        state, probs = states[node], probs_l[node]
+        table = joint_table(tuple(model.allowed(state, u) for u in range(k)))
         pri = probs[arange_k, table].prod(axis=1)
         s = pri.sum()
         pri = pri / s if s > 0 else np.full(len(table), 1.0 / len(table))
-        if root:
+        if node == 0:
             e = config.root_exploration
             pri = (1.0 - e) * pri + e / len(table)
         if use_net:
@@ -246,94 +275,113 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
         else:
             dist_a = tuple(0 if state.frozen[u] else int(rng.integers(NUM_ACTIONS)) for u in range(k, n))
         nc = len(table)
-        states.append(state)
-        values.append(vals)
-        prox.append(table)
-        distal.append(dist_a)
-        prior_l.append(pri)
-        visits.append(np.zeros(nc))
-        wsum.append(np.zeros(nc))
-        rew.append(np.zeros(nc))
-        child.append([-1] * nc)
-        total.append(0)
-        nchild.append(nc)
-        pn.append(pri.copy())
-        qs.append(np.full(nc, -math.inf))
-        depth_of.append(depth)
-        return len(states) - 1
+        prox[node], distal[node] = table, dist_a
+        prior_l[node] = pri.tolist()
+        visits[node] = [0.0] * nc
+        wsum[node] = [0.0] * nc
+        rew[node] = [0.0] * nc
+        qraw[node] = [0.0] * nc
+        visited[node] = []
+        by_prior[node] = np.argsort(-pri, kind="stable").tolist()
+        next_new[node] = 0
+        child[node] = [-1] * nc
+        opened[node] = True
 
     def leaf_value(state: ImdpState, vals: list[float]) -> float:
         if not use_net:
             return model.rollout_value(state, rng, config.rollout_depth, gamma)
-        s = sum(vals)
-        return s / n if mean_value else s
+        return weight * sum(vals)
 
-    probs0, vals0 = yield from evaluate(state0, None)
-    add_node(state0, probs0, vals0, 0, True)
+    probs0, vals0 = yield from evaluate(state0)
+    add_node(state0, probs0, vals0, 0)
     lo, hi = math.inf, -math.inf
     expansions = 0
     max_depth = 0
+    sqrt = math.sqrt
     while expansions < config.expansions:
         if deadline is not None and expansions > 0 and time.perf_counter() > deadline:
             break
         node = 0
         path = []
-        if hi > lo:
-            inv = 1.0 / (hi - lo)
+        normalise = hi > lo
+        inv = 1.0 / (hi - lo) if normalise else 0.0
         while True:
-            if nchild[node] == 1:
-                j = 0
+            if not opened[node]:
+                open_node(node)
+            # argmax over children of A * P / (1 + N) + q, q = 0 if unvisited (ties: lowest
+            # index). Every unvisited child scores A * P, so only the best of them (the next in
+            # prior order) competes with the visited ones.
+            a_coef = c_puct * sqrt(total[node] + 1)
+            pri = prior_l[node]
+            order, pos = by_prior[node], next_new[node]
+            ch = child[node]
+            while pos < len(order) and ch[order[pos]] >= 0:
+                pos += 1
+            next_new[node] = pos
+            if pos < len(order):
+                j = order[pos]
+                best = a_coef * (pri[j] / 1.0)
             else:
-                score = (c_puct * math.sqrt(total[node] + 1)) * pn[node]
-                if total[node]:
-                    if hi > lo:
-                        score += np.maximum(qs[node] - lo, 0.0) * inv
-                    else:  # MuZero: raw values until two different ones were seen
-                        qn = qs[node]
-                        score += np.where(qn > -math.inf, qn, 0.0)
-                j = int(score.argmax())
+                j, best = -1, -math.inf
+            nv, qr = visits[node], qraw[node]
+            for i in visited[node]:
+                q = qr[i]
+                if normalise:
+                    q = (q - lo) * inv
+                    if q < 0.0:
+                        q = 0.0
+                sc = a_coef * (pri[i] / (1.0 + nv[i])) + q
+                if sc > best or (sc == best and i < j):
+                    j, best = i, sc
             path.append((node, j))
-            nxt = child[node][j]
+            nxt = ch[j]
             if nxt < 0:
                 break
             node = nxt
         actions = tuple(prox[node][j].tolist()) + distal[node]
-        state, r, _ = model.step(states[node], actions)
+        state, r, newly = model.step(states[node], actions)
+        for u in newly:
+            # Reached its goal: its next goal is unknown, so what it would earn from then on is
+            # paid now as the value it had one step before (never discounted further).
+            r += gamma * weight * values[node][u]
         rew[node][j] = r
-        probs, vals = yield from evaluate(state, values[node])
+        probs, vals = yield from evaluate(state)
         d = depth_of[node] + 1
-        new = add_node(state, probs, vals, d, False)
-        child[node][j] = new
-        max_depth = max(max_depth, d)
+        child[node][j] = add_node(state, probs, vals, d)
+        visited[node].append(j)
+        if d > max_depth:
+            max_depth = d
         expansions += 1
         g = leaf_value(state, vals)
         for nd, jj in reversed(path):
-            nvv = visits[nd]
-            nvv[jj] += 1.0
-            wsum[nd][jj] += g
+            nv = visits[nd]
+            nv[jj] += 1.0
+            w = wsum[nd][jj] + g
+            wsum[nd][jj] = w
             total[nd] += 1
             rj = rew[nd][jj]
-            q = rj + gamma * wsum[nd][jj] / nvv[jj]
-            qs[nd][jj] = q
-            pn[nd][jj] = prior_l[nd][jj] / (1.0 + nvv[jj])
+            q = rj + gamma * w / nv[jj]
+            qraw[nd][jj] = q
             if q < lo:
                 lo = q
             if q > hi:
                 hi = q
             g = rj + gamma * g
 
-    nv = visits[0]
-    order = np.lexsort((np.arange(len(nv)), -prior_l[0], -nv))
+    if not opened[0]:
+        open_node(0)
+    nv = np.array(visits[0])
+    prior0 = np.array(prior_l[0])
+    order = np.lexsort((np.arange(len(nv)), -prior0, -nv))
     best = int(order[0])
     joint = np.concatenate([prox[0], np.tile(np.array(distal[0], dtype=np.int64), (len(nv), 1))], axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        qv = np.where(nv > 0, rew[0] + gamma * wsum[0] / nv, np.nan)
+    qvals = np.where(nv > 0, np.array(qraw[0]), np.nan)
     return SearchResult(
         action=int(prox[0][best, 0]),
         visit_counts=nv.astype(np.int64),
         joint_actions=joint,
-        prior=prior_l[0].copy(),
-        q_values=qv,
+        prior=prior0,
+        q_values=qvals,
         root_values=np.array(values[0], dtype=np.float64),
         chosen_child=best,
         expansions=expansions,
@@ -344,8 +392,13 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
     )
 
 
+class _NoCache(dict):
+    def __setitem__(self, key, value) -> None:
+        pass
+
+
 def search(root_state: ImdpState | None, model: Imdp, evaluator: Evaluator, config: MatsLpConfig,
-           rng: np.random.Generator, feature_ctx=None, cache: dict | None = None) -> SearchResult:
+           rng: np.random.Generator, cache: dict | None = None) -> SearchResult:
     """Run one decision's search with one evaluator (see the module docstring).
 
     Args:
@@ -354,20 +407,16 @@ def search(root_state: ImdpState | None, model: Imdp, evaluator: Evaluator, conf
         evaluator: ``features [B, 2, m, m] -> (probs [B, 5], values [B])``.
         config: :class:`MatsLpConfig`.
         rng: used only by ``policy="random"`` (random moves, rollouts).
-        feature_ctx: the policy's ``FeatureContext`` for this map (built if omitted).
         cache: an optional situation cache to share (default: a fresh one for this decision).
     """
-    if feature_ctx is None and config.policy == "cost-tracer":
-        from ..policy.features import FeatureContext
-
-        feature_ctx = FeatureContext(model.ctx.grid, config.obs_radius, model.ctx.cost_to_go)
     gen = search_coroutine(model, config, rng, root_state, cache)
+    features = model.ctx.features
     spent = 0.0
     try:
         request = next(gen)
         while True:
             t0 = time.perf_counter()
-            answer = evaluator(situation_features(feature_ctx, request))
+            answer = evaluator(features(request))
             spent += time.perf_counter() - t0
             request = gen.send(answer)
     except StopIteration as stop:
@@ -375,12 +424,14 @@ def search(root_state: ImdpState | None, model: Imdp, evaluator: Evaluator, conf
     return _with_eval_time(result, spent)
 
 
-def run_lockstep(coroutines: Sequence[SearchCoroutine], evaluator: Evaluator, feature_ctx) -> list[SearchResult]:
+def run_lockstep(coroutines: Sequence[SearchCoroutine], evaluator: Evaluator, map_ctx) -> list[SearchResult]:
     """Advance many searches together, one features + evaluator call per round for all of them.
 
     Every tree gets exactly the answers it would get alone (the evaluator must be row-wise
     deterministic, i.e. a row's output must not depend on the other rows of its batch).
+    ``map_ctx``: the :class:`~.imdp.MapContext` every tree's IMDP was built on.
     """
+    features = map_ctx.features
     results: list[Optional[SearchResult]] = [None] * len(coroutines)
     spent = [0.0] * len(coroutines)
     pending: list[tuple[int, list]] = []
@@ -392,7 +443,7 @@ def run_lockstep(coroutines: Sequence[SearchCoroutine], evaluator: Evaluator, fe
     while pending:
         batch = [s for _, req in pending for s in req]
         t0 = time.perf_counter()
-        probs, vals = evaluator(situation_features(feature_ctx, batch))
+        probs, vals = evaluator(features(batch))
         dt = (time.perf_counter() - t0) / len(batch)
         nxt = []
         lo = 0

@@ -85,10 +85,46 @@ def decode(kind: str, text: Any) -> Union[dict[str, Any], Rejection]:
         return Rejection("wrong_schema", "schema", f"expected {SCHEMA_PREFIX + kind!r}, got {_short(data.get('schema'))}")
     if type(data.get("version")) is not int or data["version"] != SCHEMA_VERSIONS[kind]:
         return Rejection("wrong_version", "version", f"expected {SCHEMA_VERSIONS[kind]}, got {_short(data.get('version'))}")
+    fast = _FAST_CHECKS.get(kind)
+    if fast is not None and fast(data):
+        return data
     v = validator(kind)
     if v.is_valid(data):
         return data
     return _classify(min(v.iter_errors(data), key=lambda e: (len(e.absolute_path), list(map(str, e.absolute_path)))))
+
+
+# jsonschema needs ~1 ms for an observation listing 20 robots. This check accepts only payloads
+# the schema accepts (a test holds it to that); anything it does not accept goes to jsonschema,
+# which decides and names the field.
+_OBS_KEYS = frozenset(("schema", "version", "robot", "step", "position", "goal", "goal_index", "others",
+                       "obs_radius", "deadline_s"))
+_OBS_REQUIRED = _OBS_KEYS - {"deadline_s"}
+
+
+def _nat(v, lo: int = 0) -> bool:
+    return type(v) is int and v >= lo
+
+
+def _cell_ok(v) -> bool:
+    return type(v) is list and len(v) == 2 and _nat(v[0]) and _nat(v[1])
+
+
+def _observation_ok(d: dict) -> bool:
+    keys = d.keys()
+    if not (keys <= _OBS_KEYS and _OBS_REQUIRED <= keys):
+        return False
+    if not (_nat(d["robot"]) and _nat(d["step"]) and _nat(d["goal_index"]) and _nat(d["obs_radius"], 1)):
+        return False
+    if "deadline_s" in d and not (type(d["deadline_s"]) in (int, float) and d["deadline_s"] >= 0):
+        return False
+    if not (_cell_ok(d["position"]) and _cell_ok(d["goal"]) and type(d["others"]) is list):
+        return False
+    return all(type(o) is dict and len(o) == 2 and _cell_ok(o.get("position")) and _cell_ok(o.get("goal"))
+               for o in d["others"])
+
+
+_FAST_CHECKS = {"observation": _observation_ok}
 
 
 def _classify(error) -> Rejection:

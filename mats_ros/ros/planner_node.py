@@ -80,6 +80,9 @@ class PlannerNode(Node):
         self.last_step = -1
         self.goal_index = -1
         self.rejected = 0
+        self.outbox: Optional[String] = None
+        self._retry = self.create_timer(0.02, self._flush)
+        self._retry.cancel()
 
     def _on_map(self, msg: OccupancyGrid) -> None:
         try:
@@ -115,7 +118,22 @@ class PlannerNode(Node):
         action = int(self.planner.act(obs))
         ms = 1000.0 * (time.perf_counter() - t0)
         self.last_step = obs.step
-        self.move_pub.publish(String(data=encode_move(self.robot, obs.step, action, ms)))
+        self.outbox = String(data=encode_move(self.robot, obs.step, action, ms))
+        self._flush()
+
+    def _flush(self) -> None:
+        """Publish the pending move once the writer has matched a reader. A volatile sample
+        written before matching is lost, and at step 0 the world may already see our writer
+        while ours does not see its reader yet."""
+        if self.outbox is None:
+            return
+        if self.move_pub.get_subscription_count() == 0:
+            if self._retry.is_canceled():
+                self._retry.reset()
+            return
+        self.move_pub.publish(self.outbox)
+        self.outbox = None
+        self._retry.cancel()
 
     def _on_goal(self, msg: String) -> None:
         goal = decode_goal(msg.data, self.robot)

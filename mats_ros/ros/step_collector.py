@@ -82,12 +82,21 @@ class StepCollector:
         return move
 
     @property
+    def moved(self) -> frozenset[int]:
+        """Robots with an accepted move in the open step."""
+        return frozenset(self._moves)
+
+    @property
     def answered(self) -> int:
         return len(self._moves)
 
     @property
     def complete(self) -> bool:
         return len(self._moves) == self.num_robots
+
+    def open_for(self, now: float) -> float:
+        """Seconds since the open step was opened (0 when none is open)."""
+        return now - self._opened_at if self.is_open else 0.0
 
     def expired(self, now: float) -> bool:
         return self.deadline_s > 0 and now - self._opened_at >= self.deadline_s

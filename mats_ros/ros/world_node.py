@@ -62,6 +62,7 @@ class WorldSimulator(Node):
         if sc.deadline_s > 0:
             self._deadline_timer = self.create_timer(sc.deadline_s, self._on_deadline)
             self._deadline_timer.cancel()
+        self._watchdog = self.create_timer(5.0, self._report_waiting)
         self.get_logger().info(f"{sc.robots} robots on {grid.name} ({grid.height}x{grid.width}), {sc.steps} steps, "
                                f"seed {sc.seed}, deadline {sc.deadline_s or 'none'}; waiting for planners")
 
@@ -79,6 +80,13 @@ class WorldSimulator(Node):
         if ready < len(self.obs_pubs):
             self.get_logger().warning(f"starting with {ready}/{len(self.obs_pubs)} planners after {waited:.1f} s")
         self._begin_step()
+
+    def _report_waiting(self) -> None:
+        c = self.coordinator.collector
+        if c.is_open and c.deadline_s == 0 and c.open_for(time.monotonic()) >= 5.0:
+            missing = [i for i in range(c.num_robots) if i not in c.moved]
+            self.get_logger().info(f"step {c.step}: still waiting for robot(s) {missing[:20]}"
+                                   f"{' ...' if len(missing) > 20 else ''} (deadline 0 waits forever)")
 
     def _begin_step(self) -> None:
         out = self.coordinator.begin_step(time.monotonic())

@@ -1,0 +1,76 @@
+"""Launch the fleet on a ROS 2 install: the world simulator plus N namespaced planner nodes.
+
+    ros2 launch mats_ros fleet.launch.py                                   # warehouse demo, 32 robots
+    ros2 launch mats_ros fleet.launch.py params_file:=/path/scenario.yaml robots:=64 robots_per_process:=32
+
+Planner nodes are grouped ``robots_per_process`` to a process (one DDS participant each, so a
+big fleet stays within DDS discovery limits); with ``robots_per_process:=1`` every robot is its
+own ``planner`` process in namespace ``/robot_<i>``. The launch ends when the world's episode
+ends. Set ROS_DOMAIN_ID / ROS_AUTOMATIC_DISCOVERY_RANGE in the environment as usual.
+"""
+
+import yaml
+
+SECTIONS = ("/**", "world_simulator", "/world_simulator")
+
+
+def robots_in(params_file: str) -> int:
+    """The ``robots`` parameter of a scenario file (32 when it does not say)."""
+    with open(params_file) as f:
+        doc = yaml.safe_load(f) or {}
+    robots = 32
+    for section in SECTIONS:
+        robots = (doc.get(section) or {}).get("ros__parameters", {}).get("robots", robots)
+    return int(robots)
+
+
+def planner_blocks(robots: int, robots_per_process: int) -> list:
+    """Contiguous ``(first, last)`` robot blocks, one planner process each."""
+    if robots < 1 or robots_per_process < 1:
+        raise ValueError(f"robots and robots_per_process must be >= 1, got {robots}, {robots_per_process}")
+    return [(first, min(robots, first + robots_per_process) - 1) for first in range(0, robots, robots_per_process)]
+
+
+def _fleet(context):
+    from launch.substitutions import LaunchConfiguration
+    from launch_ros.actions import Node
+
+    params_file = LaunchConfiguration("params_file").perform(context)
+    robots_arg = LaunchConfiguration("robots").perform(context)
+    robots = int(robots_arg) if robots_arg else robots_in(params_file)
+    per = int(LaunchConfiguration("robots_per_process").perform(context))
+    world = Node(package="mats_ros", executable="world_simulator", name="world_simulator", output="screen",
+                 parameters=[params_file, {"robots": robots}])
+    actions = [world]
+    for first, last in planner_blocks(robots, per):
+        if first == last:
+            actions.append(Node(package="mats_ros", executable="planner", name="planner",
+                                namespace=f"robot_{first}", parameters=[params_file, {"robot": first}]))
+        else:  # several nodes in one process: no name/namespace remaps, they would hit every node
+            actions.append(Node(package="mats_ros", executable="planner", arguments=["--robots", f"{first}-{last}"],
+                                parameters=[params_file]))
+    from launch.actions import EmitEvent, RegisterEventHandler
+    from launch.event_handlers import OnProcessExit
+    from launch.events import Shutdown
+
+    actions.append(RegisterEventHandler(OnProcessExit(
+        target_action=world, on_exit=[EmitEvent(event=Shutdown(reason="the episode is over"))])))
+    return actions
+
+
+def generate_launch_description():
+    import os
+
+    from ament_index_python.packages import get_package_share_directory
+    from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+
+    default_params = os.path.join(get_package_share_directory("mats_ros"), "config", "warehouse_demo.yaml")
+    return LaunchDescription([
+        DeclareLaunchArgument("params_file", default_value=default_params,
+                              description="scenario parameters (ros__parameters YAML)"),
+        DeclareLaunchArgument("robots", default_value="", description="number of robots (default: the file's)"),
+        DeclareLaunchArgument("robots_per_process", default_value="16",
+                              description="planner nodes per planner process"),
+        OpaqueFunction(function=_fleet),
+    ])

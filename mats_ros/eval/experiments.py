@@ -1,0 +1,287 @@
+"""The paper's experiment families: maps, robot counts and seeds, run, tabulated and plotted.
+
+Families (``FAMILIES``; 512 steps each, as in the paper):
+
+- ``random``: 20x20 random maps at 0, 10, 20, 30 % obstacles, 10 maps per density (40 maps, as
+  in the paper) x 5 instances, 32 and 64 robots.
+- ``mazes``: 10x10, 20x20 and 30x30 mazes (one-cell corridors; the project's generator, not
+  PRIMAL2's), 50 maps per size x 1 instance, 8/16/32/64 robots (where they fit).
+- ``warehouse``: the 33x46 RHCR warehouse, 10 instances, 32, 64, 96, 128, 160, 192 robots.
+- ``ablation``: the warehouse again, CostTracer vs MATS-LP and its ablations (random policy,
+  no proximal planning, 125 and 500 expansions).
+
+``--quick`` runs a reduced grid of each family (64 steps, fewer maps, robots and seeds) that
+finishes in minutes; its numbers show the trend, not the paper's figures.
+
+A planner spec is a registered name, optionally with options and a label:
+``mats-lp:expansions=125`` (label ``mats-lp:expansions=125``), ``mats-lp@K1:planning_agents=1`` or
+``mats-lp:expansions=125;c_puct=3`` (several options: ``;``).
+Results go to ``<out>/<family>.csv`` (one row per episode; an existing file is resumed: episodes
+already in it are not run again) and ``<out>/<family>.png`` (throughput vs robots, mean and 95 %
+confidence interval over maps and instances, one panel per map group).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Optional, Sequence
+
+DEFAULT_PLANNERS = ("greedy", "cost-tracer", "mats-lp")
+ABLATION_PLANNERS = ("cost-tracer", "mats-lp", "mats-lp-random-policy", "mats-lp-no-proximal",
+                     "mats-lp:expansions=125", "mats-lp:expansions=500")
+CSV_FIELDS = ("family", "group", "map", "agents", "seed", "planner", "steps", "throughput", "goals_reached",
+              "ms_per_decision", "wall_s")
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One run: ``map`` name, ``agents``, instance ``seed``, planner spec, ``steps``; ``group``
+    is the panel it is plotted in."""
+
+    family: str
+    group: str
+    map: str
+    agents: int
+    seed: int
+    planner: str
+    steps: int
+
+    @property
+    def key(self) -> tuple:
+        return (self.family, self.map, self.agents, self.seed, self.planner, self.steps)
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    label: str
+    name: str
+    options: dict = field(default_factory=dict)
+
+
+def parse_planner(spec: str) -> PlannerSpec:
+    """``name[@label][:key=value,...]`` -> :class:`PlannerSpec` (values parsed by the planner)."""
+    text = spec.strip()
+    if not text:
+        raise ValueError("empty planner spec")
+    head, _, opts = text.partition(":")
+    name, _, label = head.partition("@")
+    options = {}
+    for item in filter(None, opts.replace(";", ",").split(",")):
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"planner spec {spec!r}: option {item!r} is not key=value")
+        options[key.strip()] = value.strip()
+    return PlannerSpec(label or text, name, options)
+
+
+def _maze_agents(size: int, counts: Sequence[int]) -> list[int]:
+    from ..core.maps import maze_map
+
+    free = maze_map(size, 1, 0).num_free
+    return [n for n in counts if 2 * n <= free]
+
+
+def episodes(family: str, planners: Sequence[str], quick: bool = False) -> list[Episode]:
+    """Every episode of a family (see the module docstring)."""
+    steps = 64 if quick else 512
+    out: list[Episode] = []
+    if family == "random":
+        densities = (10, 30) if quick else (0, 10, 20, 30)
+        maps = range(2) if quick else range(10)
+        instances = range(1) if quick else range(5)
+        agents = (16, 32) if quick else (32, 64)
+        for d in densities:
+            for m in maps:
+                for s in instances:
+                    for n in agents:
+                        for p in planners:
+                            out.append(Episode(family, f"{d}% obstacles", f"random-20-{d}-{m}", n, s, p, steps))
+    elif family == "mazes":
+        sizes = (10, 20) if quick else (10, 20, 30)
+        maps = range(2) if quick else range(50)
+        counts = (8, 16) if quick else (8, 16, 32, 64)
+        for size in sizes:
+            for m in maps:
+                for n in _maze_agents(size, counts):
+                    for p in planners:
+                        out.append(Episode(family, f"maze {size}x{size}", f"maze-{size}-1-{m}", n, m, p, steps))
+    elif family in ("warehouse", "ablation"):
+        if family == "warehouse":
+            agents = (32, 64) if quick else (32, 64, 96, 128, 160, 192)
+            seeds = range(1) if quick else range(10)
+        else:
+            agents = (16, 32) if quick else (32, 64, 96, 128, 160, 192)
+            seeds = range(1) if quick else range(10)
+        for n in agents:
+            for s in seeds:
+                for p in planners:
+                    out.append(Episode(family, "warehouse 33x46", "warehouse", n, s, p, steps))
+    else:
+        raise ValueError(f"unknown experiment family {family!r}; known: {', '.join(FAMILIES)}")
+    return out
+
+
+FAMILIES = {
+    "random": "20x20 random maps, 0-30 % obstacles, 40 maps x 5 instances, 32/64 robots",
+    "mazes": "10x10, 20x20, 30x30 mazes, 50 maps each, 8-64 robots",
+    "warehouse": "the 33x46 warehouse, 10 instances, 32-192 robots",
+    "ablation": "warehouse: CostTracer, MATS-LP and its ablations",
+}
+
+
+def run_one(episode: Episode) -> dict[str, Any]:
+    """Run one episode and return its CSV row (a plain dict; picklable, for worker processes)."""
+    from ..core.maps import load_map
+    from .runner import run_episode
+
+    spec = parse_planner(episode.planner)
+    grid = load_map(episode.map)
+    res = run_episode(grid, episode.agents, episode.seed, spec.name, episode.steps, spec.options)
+    return {
+        "family": episode.family, "group": episode.group, "map": episode.map, "agents": episode.agents,
+        "seed": episode.seed, "planner": spec.label, "steps": episode.steps,
+        "throughput": res.throughput, "goals_reached": res.goals_reached,
+        "ms_per_decision": res.ms_per_decision, "wall_s": res.wall_s,
+    }
+
+
+def _row_key(row: dict) -> tuple:
+    return (row["family"], row["map"], int(row["agents"]), int(row["seed"]), row["planner"], int(row["steps"]))
+
+
+def read_rows(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    for i, row in enumerate(rows, start=2):
+        missing = [k for k in CSV_FIELDS if k not in row or row[k] in (None, "")]
+        if missing:
+            raise ValueError(f"{path}:{i}: row lacks {', '.join(missing)}")
+    return rows
+
+
+def run_family(family: str, planners: Sequence[str], out_dir: Path, quick: bool = False, jobs: int = 1,
+               log: Callable[[str], None] = lambda s: print(s, file=sys.stderr, flush=True)) -> Path:
+    """Run (or resume) a family; write ``<family>.csv``; return its path."""
+    for p in planners:
+        parse_planner(p)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / f"{family}.csv"
+    done_rows = read_rows(csv_path)
+    done = {_row_key(r) for r in done_rows}
+    todo = [e for e in episodes(family, planners, quick)
+            if (e.family, e.map, e.agents, e.seed, parse_planner(e.planner).label, e.steps) not in done]
+    total = len(todo) + len(done)
+    log(f"{family}: {len(todo)} episodes to run ({len(done)} already in {csv_path})")
+    new_file = not csv_path.exists()
+    t0 = time.perf_counter()
+    with open(csv_path, "a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+        if new_file:
+            writer.writeheader()
+        for k, row in enumerate(_execute(todo, jobs), start=1):
+            writer.writerow(row)
+            f.flush()
+            elapsed = time.perf_counter() - t0
+            eta = elapsed / k * (len(todo) - k)
+            log(f"[{len(done) + k}/{total}] {row['map']} x{row['agents']} seed {row['seed']} {row['planner']}: "
+                f"throughput {row['throughput']:.3f}, {row['ms_per_decision']:.1f} ms/decision "
+                f"(elapsed {elapsed:.0f}s, eta {eta:.0f}s)")
+    return csv_path
+
+
+def _execute(todo: Sequence[Episode], jobs: int) -> Iterable[dict]:
+    if jobs <= 1:
+        for e in todo:
+            yield run_one(e)
+        return
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(run_one, e) for e in todo]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+# ----------------------------------------------------------------------------- statistics and plot
+
+def mean_ci95(values: Sequence[float]) -> tuple[float, float]:
+    """``(mean, half-width)`` of a Student-t 95 % confidence interval (half-width 0 for one value)."""
+    n = len(values)
+    if n == 0:
+        return math.nan, math.nan
+    m = sum(values) / n
+    if n == 1:
+        return m, 0.0
+    from scipy.stats import t
+
+    sd = math.sqrt(sum((v - m) ** 2 for v in values) / (n - 1))
+    return m, float(t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
+
+
+def summarize(rows: Sequence[dict]) -> list[dict]:
+    """One line per (group, planner, agents): episodes, mean throughput, CI half-width, ms/decision."""
+    cells: dict[tuple, list[dict]] = {}
+    for r in rows:
+        cells.setdefault((r["group"], r["planner"], int(r["agents"])), []).append(r)
+    out = []
+    for (group, planner, agents), rs in sorted(cells.items()):
+        m, h = mean_ci95([float(r["throughput"]) for r in rs])
+        ms = sum(float(r["ms_per_decision"]) for r in rs) / len(rs)
+        out.append({"group": group, "planner": planner, "agents": agents, "episodes": len(rs),
+                    "throughput": m, "ci95": h, "ms_per_decision": ms})
+    return out
+
+
+def plot(rows: Sequence[dict], path: Path, title: str) -> Path:
+    """Throughput vs robots, mean with a shaded 95 % CI, one panel per group."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    summary = summarize(rows)
+    groups = sorted({s["group"] for s in summary}, key=_group_order)
+    planners = list(dict.fromkeys(r["planner"] for r in rows))
+    fig, axes = plt.subplots(1, len(groups), figsize=(4.2 * len(groups), 3.6), squeeze=False)
+    for ax, group in zip(axes[0], groups):
+        for planner in planners:
+            pts = sorted((s["agents"], s["throughput"], s["ci95"]) for s in summary
+                         if s["group"] == group and s["planner"] == planner)
+            if not pts:
+                continue
+            x = [p[0] for p in pts]
+            y = [p[1] for p in pts]
+            h = [p[2] for p in pts]
+            ax.plot(x, y, marker="o", label=planner)
+            ax.fill_between(x, [a - b for a, b in zip(y, h)], [a + b for a, b in zip(y, h)], alpha=0.2)
+        ax.set_title(group)
+        ax.set_xlabel("robots")
+        ax.set_ylabel("throughput (goals / step)")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _group_order(group: str):
+    digits = "".join(ch if ch.isdigit() else " " for ch in group).split()
+    return (int(digits[0]) if digits else 0, group)
+
+
+def format_table(summary: Sequence[dict]) -> str:
+    lines = [f"{'group':18s} {'planner':28s} {'robots':>6s} {'runs':>4s} {'throughput':>10s} {'+-95%':>7s} {'ms/dec':>8s}"]
+    for s in summary:
+        lines.append(f"{s['group']:18s} {s['planner']:28s} {s['agents']:6d} {s['episodes']:4d} "
+                     f"{s['throughput']:10.3f} {s['ci95']:7.3f} {s['ms_per_decision']:8.2f}")
+    return "\n".join(lines)

@@ -1,0 +1,52 @@
+"""``mats-ros experiment random|mazes|warehouse|ablation``: one of the paper's experiment families.
+
+Progress goes to stderr; ``<out>/<family>.csv`` (one row per episode, resumable) and
+``<out>/<family>.png`` (throughput vs robots with 95 % confidence intervals) are written, and a
+summary table is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from .experiments import ABLATION_PLANNERS, DEFAULT_PLANNERS, FAMILIES
+
+    p.add_argument("family", choices=sorted(FAMILIES), help="; ".join(f"{k}: {v}" for k, v in FAMILIES.items()).replace("%", "%%"))
+    p.add_argument("--quick", action="store_true", help="reduced grid (64 steps, fewer maps/robots/seeds)")
+    p.add_argument("--planners", help="comma-separated planner specs, name[@label][:key=value;key=value] "
+                   f"(default: {','.join(DEFAULT_PLANNERS)}; ablation: {','.join(ABLATION_PLANNERS)})")
+    p.add_argument("--out", default="experiments", help="output directory (default: ./experiments)")
+    p.add_argument("--jobs", type=int, default=1, help="episodes run in parallel processes (default 1)")
+
+
+def split_planners(text: str) -> list[str]:
+    """``"a,b:k=v;k2=v2"`` -> ``["a", "b:k=v;k2=v2"]`` (options inside a spec use ``;``)."""
+    return [p.strip() for p in text.split(",") if p.strip()]
+
+
+def run(args: argparse.Namespace) -> int:
+    from .experiments import (ABLATION_PLANNERS, DEFAULT_PLANNERS, format_table, plot, read_rows, run_family,
+                              summarize)
+
+    if args.jobs < 1:
+        print("mats-ros experiment: --jobs must be >= 1", file=sys.stderr)
+        return 2
+    if args.planners:
+        planners = split_planners(args.planners)
+    else:
+        planners = list(ABLATION_PLANNERS if args.family == "ablation" else DEFAULT_PLANNERS)
+    out = Path(args.out)
+    try:
+        csv_path = run_family(args.family, planners, out, args.quick, args.jobs)
+        rows = [r for r in read_rows(csv_path) if r["family"] == args.family]
+    except ValueError as exc:
+        print(f"mats-ros experiment: {exc}", file=sys.stderr)
+        return 2
+    png = plot(rows, out / f"{args.family}.png", f"{args.family}{' (quick)' if args.quick else ''}")
+    print(format_table(summarize(rows)))
+    print(f"csv: {csv_path}\nplot: {png}")
+    return 0

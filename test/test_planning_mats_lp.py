@@ -1,0 +1,91 @@
+"""The mats-lp planners: registry, memory, config keys, lockstep batching, determinism."""
+
+import numpy as np
+import pytest
+
+from mats_ros.core.distances import CostToGo
+from mats_ros.core.instances import make_instance
+from mats_ros.core.maps import load_map
+from mats_ros.core.observation import Observation
+from mats_ros.core.world import LifelongWorld
+from mats_ros.eval.runner import planner_rng, run_episode
+from mats_ros.planning.evaluators import ShortestPathEvaluator
+from mats_ros.planning.mats_lp import MatsLpPlanner, config_from_options
+from mats_ros.planning.mcts import MatsLpConfig
+from mats_ros.planning.protocol import act_all
+from mats_ros.planning.registry import make_planner, planner_names
+
+
+def fleet(grid, ctg, n, seed, config, evaluator):
+    return [MatsLpPlanner(grid, i, config, planner_rng(seed, i), ctg, evaluator=evaluator) for i in range(n)]
+
+
+def trajectory(grid, n, seed, steps, config, batched):
+    ctg = CostToGo(grid)
+    world = LifelongWorld(make_instance(grid, n, seed), steps, 5, ctg)
+    planners = fleet(grid, ctg, n, seed, config, ShortestPathEvaluator())
+    out = [world.positions.copy()]
+    while not world.done:
+        obs = world.observe()
+        acts = act_all(planners, obs) if batched else [p.act(o) for p, o in zip(planners, obs)]
+        world.step(np.asarray(acts))
+        out.append(world.positions.copy())
+    return np.stack(out), world.total_reached
+
+
+@pytest.mark.parametrize("cache", ["decision", "fleet"])
+def test_lockstep_batch_decides_exactly_as_act(cache):
+    grid = load_map("random-16-15-1")
+    cfg = MatsLpConfig(expansions=40, cache=cache)
+    a, _ = trajectory(grid, 12, 3, 10, cfg, batched=False)
+    b, _ = trajectory(grid, 12, 3, 10, cfg, batched=True)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_cache_scope_changes_no_decision():
+    grid = load_map("random-16-15-1")
+    ref, _ = trajectory(grid, 10, 5, 8, MatsLpConfig(expansions=40, cache="off"), batched=True)
+    for cache in ("decision", "robot", "fleet"):
+        got, _ = trajectory(grid, 10, 5, 8, MatsLpConfig(expansions=40, cache=cache), batched=True)
+        np.testing.assert_array_equal(ref, got)
+
+
+def test_random_policy_episode_is_reproducible_and_moves():
+    grid = load_map("random-12-10-4")
+    kw = dict(steps=12, planner_config={"expansions": 20}, record=True)
+    r1 = run_episode(grid, 6, 2, "mats-lp-random-policy", **kw)
+    r2 = run_episode(grid, 6, 2, "mats-lp-random-policy", **kw)
+    np.testing.assert_array_equal(r1.positions, r2.positions)
+    assert (r1.positions[-1] != r1.positions[0]).any()
+
+
+def test_registered_names_and_variants():
+    names = planner_names()
+    for name in ("mats-lp", "mats-lp-random-policy", "mats-lp-no-proximal"):
+        assert name in names
+    grid = load_map("random-8-0-0")
+    p = make_planner("mats-lp-random-policy", grid, 0, {"expansions": "30", "planning_agents": "2"})
+    assert p.config.policy == "random" and p.config.expansions == 30 and p.config.planning_agents == 2
+
+
+def test_options_parse_strings_and_reject_unknown_keys():
+    c = config_from_options({"expansions": "125", "time_budget_ms": "10", "c_puct": "3.5", "cache": "robot"})
+    assert (c.expansions, c.time_budget_ms, c.c_puct, c.cache) == (125, 10.0, 3.5, "robot")
+    assert config_from_options({"time_budget_ms": "none"}).time_budget_ms is None
+    with pytest.raises(ValueError, match="expansionz"):
+        config_from_options({"expansionz": 3})
+    with pytest.raises(ValueError, match="MatsLpConfig.expansions"):
+        config_from_options({"expansions": "many"})
+
+
+def test_d_best_memory_resets_on_a_new_goal():
+    grid = load_map("random-8-0-0")
+    p = MatsLpPlanner(grid, 0, MatsLpConfig(expansions=5), np.random.default_rng(0), evaluator=ShortestPathEvaluator())
+    p.act(Observation(0, 0, (0, 0), (0, 5), 0, (), 5))
+    assert p.d_best == 5
+    p.act(Observation(0, 1, (0, 2), (0, 5), 0, (), 5))
+    assert p.d_best == 3
+    p.act(Observation(0, 2, (0, 1), (0, 5), 0, (), 5))   # stepped back: best stays 3
+    assert p.d_best == 3
+    p.act(Observation(0, 3, (0, 1), (7, 1), 1, (), 5))   # new goal: best is the new distance
+    assert p.d_best == 7
