@@ -12,13 +12,14 @@ from mats_ros.planning.cost_tracer_planner import CostTracerPlanner
 from mats_ros.planning.registry import make_planner
 
 
-@pytest.mark.parametrize("sample", [False, True])
-def test_act_batch_decides_like_act(sample):
+@pytest.mark.parametrize("sample,runtime", [(False, "auto"), (True, "auto"), (True, "numpy")])
+def test_act_batch_decides_like_act(sample, runtime):
     grid = load_map("random-16-20-1")
     n = 24
     worlds = [LifelongWorld(make_instance(grid, n, 5), 60, 5) for _ in range(2)]
-    one = [make_planner("cost-tracer", grid, i, {"sample": sample}, planner_rng(5, i)) for i in range(n)]
-    many = [make_planner("cost-tracer", grid, i, {"sample": sample}, planner_rng(5, i)) for i in range(n)]
+    one = [make_planner("cost-tracer", grid, i, {"sample": sample, "runtime": runtime}, planner_rng(5, i)) for i in range(n)]
+    many = [make_planner("cost-tracer", grid, i, {"sample": sample, "runtime": runtime}, planner_rng(5, i))
+            for i in range(n)]
     while not worlds[0].done:
         a1 = [p.act(o) for p, o in zip(one, worlds[0].observe())]
         a2 = CostTracerPlanner.act_batch(many, worlds[1].observe())

@@ -124,6 +124,19 @@ def test_collector_deadline_makes_missing_robots_wait():
     assert closed.decision_ms == (1.5,)
 
 
+def test_a_move_after_its_deadline_is_late_once_then_stale():
+    c = StepCollector(2, deadline_s=0.5)
+    c.open(0, now=0.0)
+    c.offer(0, move(0, 0, 1), now=0.1)
+    assert c.ready(now=0.6)
+    assert c.close().missed == (1,)
+    c.open(1, now=0.6)
+    assert c.offer(1, move(1, 0, 2), now=0.7).reason == "late_move"
+    assert c.offer(1, move(1, 0, 2), now=0.7).reason == "stale_step"  # only once
+    assert c.offer(0, move(0, 0, 2), now=0.7).reason == "stale_step"  # robot 0 was not late
+    assert c.answered == 0
+
+
 def test_collector_rejects_a_bad_deadline():
     with pytest.raises(ValueError, match="deadline_s"):
         StepCollector(2, deadline_s=-1)
@@ -298,3 +311,34 @@ def test_the_fast_observation_check_accepts_real_observations():
          lambda b: codecs._observation_ok({"schema": "mats_ros/observation", "version": 1, **b}))
     world = SimulatedFleet(load_map("warehouse"), 64, 1, 8).world
     assert all(codecs._observation_ok(json.loads(codecs.encode_observation(o, 0.5))) for o in world.observe())
+
+
+def test_launch_file_groups_robots_into_planner_processes(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "launch" / "fleet.launch.py"
+    spec = importlib.util.spec_from_file_location("fleet_launch", path)
+    launch = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(launch)  # launch/launch_ros are imported only inside its functions
+    assert launch.planner_blocks(33, 16) == [(0, 15), (16, 31), (32, 32)]
+    assert launch.planner_blocks(3, 1) == [(0, 0), (1, 1), (2, 2)]
+    params = tmp_path / "p.yaml"
+    params.write_text(Scenario(robots=48).to_yaml())
+    assert launch.robots_in(str(params)) == 48
+    demo = path.parent.parent / "config" / "warehouse_demo.yaml"
+    assert launch.robots_in(str(demo)) == Scenario.from_yaml(demo).robots == 32
+
+
+def test_every_config_file_is_a_valid_scenario_that_fits_its_map():
+    from pathlib import Path
+
+    from mats_ros.core.instances import make_instance
+    from mats_ros.planning.registry import planner_names
+
+    files = sorted((Path(__file__).resolve().parent.parent / "config").glob("*.yaml"))
+    assert len(files) >= 4
+    for path in files:
+        s = Scenario.from_yaml(path)
+        make_instance(load_map(s.map), s.robots, s.seed, s.obs_radius)
+        assert s.planner in planner_names(), path

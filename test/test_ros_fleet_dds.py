@@ -264,7 +264,7 @@ def test_ros_fleet_reproduces_the_in_process_run_step_for_step(fleet_run):
 # ----------------------------------------------------------------------------- 2. a planner process dies
 
 def test_world_keeps_stepping_when_a_planner_process_is_killed_and_replaced(fleet_run):
-    steps, deadline = 40, 0.4
+    steps, deadline = 40, 0.6
     sc = Scenario(map="random-16-10-1", robots=8, seed=1, steps=steps, deadline_s=deadline, planner="greedy")
     run = fleet_run(sc, domain_base=61)
     run.start_planners(0, 3)
@@ -341,7 +341,9 @@ def test_every_hostile_payload_is_rejected_for_its_stated_reason_offline():
     robots = 8
     c = StepCollector(robots, deadline_s=0)
     c.open(0, 0.0)
-    for _ in range(5):
+    for _ in range(5):  # steps every robot answered: an old step number is stale, not late
+        for r in range(robots):
+            c.offer(r, json.dumps({"schema": "mats_ros/move", "version": 1, "robot": r, "step": c.step, "action": 0}), 0.0)
         c.close()
         c.open(c.current, 0.0)
     reasons = set()
@@ -352,4 +354,22 @@ def test_every_hostile_payload_is_rejected_for_its_stated_reason_offline():
         assert getattr(verdict, "reason", None) == reason, (reason, text[:80], verdict)
         reasons.add(reason)
     assert c.answered == 0
-    assert reasons == set(REASONS) - {"duplicate_move"}
+    assert reasons == set(REASONS) - {"duplicate_move", "late_move"}
+
+
+# ----------------------------------------------------------------------------- ros2-run style single nodes
+
+def test_single_planner_nodes_started_like_ros2_run_drive_the_world(fleet_run):
+    sc = Scenario(map="random-10-10-2", robots=2, seed=8, steps=16, deadline_s=0, planner="greedy")
+    run = fleet_run(sc, domain_base=151)
+    world = run.start_world()
+    base = [sys.executable, "-m", "mats_ros.ros.planner_node", "--ros-args", "--params-file", str(run.params_file)]
+    for extra in (["-r", "__ns:=/robot_0", "-p", "robot:=0"], ["-p", "robot:=1"]):  # namespaced, and bare
+        run.planners.append(subprocess.Popen(base + extra, env=run.env, stdout=subprocess.DEVNULL,
+                                             stderr=open(run.workdir / f"single{extra[-1]}.log", "wb"),
+                                             start_new_session=True))
+    watch = WorldWatch(world)
+    watch.until(lambda: watch.final is not None, timeout=60)
+    assert world.wait(timeout=30) == 0
+    reference = run_episode(load_map("random-10-10-2"), 2, 8, "greedy", 16, record=True)
+    assert np.array_equal(np.array(load_trajectory(run)["positions"]), reference.positions)

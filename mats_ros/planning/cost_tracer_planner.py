@@ -2,10 +2,16 @@
 
 Each planner remembers ``d_best`` (its smallest distance to its current goal since the goal was
 assigned; reset when ``observation.goal_index`` changes) and builds the two feature channels from
-its own observation and the static map. The action is the argmax of the policy (default) or a
-sample from it with the planner's generator (``sample: true``; one ``rng.random()`` per step).
+its own observation and the static map. The action is sampled from the policy with the planner's
+generator (default; one ``rng.random()`` per step) or its argmax (``sample: false``).
 
-Config keys: ``sample`` (bool, default false), ``weights`` (path or shipped name, default the
+Sampling is the default because it is what works: the policy's argmax is deterministic given the
+window, so two robots that block each other see the same features every step and stay blocked;
+measured on random-24-15 with 32 robots (5 seeds), argmax 0.15 goals/step, sampled 1.14 (see
+``mats_ros/policy/weights/CARD.md``).
+
+Config keys: ``sample`` (bool, default true), ``temperature`` (sampling from ``p^(1/T)``,
+default 1), ``weights`` (path or shipped name, default the
 shipped ``mats_ros/policy/weights/costtracer.*``), ``runtime`` (``auto``/``onnx``/``numpy``/``torch``).
 """
 
@@ -27,13 +33,16 @@ from ..policy.features import FeatureContext, features_from_observations
 class CostTracerConfig:
     """Options of the ``cost-tracer`` planner (see the module docstring)."""
 
-    sample: bool = False
+    sample: bool = True
+    temperature: float = 1.0
     weights: Optional[str] = None
     runtime: str = "auto"
 
     def __post_init__(self) -> None:
         if not isinstance(self.sample, bool):
             raise ValueError(f"cost-tracer config 'sample' must be true or false, got {self.sample!r}")
+        if not isinstance(self.temperature, (int, float)) or not self.temperature > 0:
+            raise ValueError(f"cost-tracer config 'temperature' must be a positive number, got {self.temperature!r}")
         if self.weights is not None and not isinstance(self.weights, str):
             raise ValueError(f"cost-tracer config 'weights' must be a path or name, got {self.weights!r}")
         if self.runtime not in RUNTIMES + ("auto",):
@@ -110,6 +119,8 @@ class CostTracerPlanner:
 
     def _choose(self, probs: np.ndarray) -> int:
         if self.config.sample:
+            if self.config.temperature != 1.0:
+                probs = np.power(probs.astype(np.float64), 1.0 / self.config.temperature)
             u = self.rng.random()
             return int(min(4, np.searchsorted(np.cumsum(probs.astype(np.float64)), u * float(probs.sum()), side="right")))
         return int(np.argmax(probs))
@@ -144,5 +155,5 @@ def make_cost_tracer(grid: GridMap, robot: int, config: dict[str, Any], rng: np.
 
 
 def register_planners(register) -> None:
-    register("cost-tracer", "the CostTracer policy alone: argmax of the network (config sample: true "
-                            "samples it)")(make_cost_tracer)
+    register("cost-tracer", "the CostTracer policy alone, sampled (config sample: false takes the argmax)"
+             )(make_cost_tracer)

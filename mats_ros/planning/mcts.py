@@ -6,8 +6,8 @@ the IMDP model, the evaluator and the config, and returns a frozen :class:`Searc
 Tree. A node is an IMDP state. Its children are joint actions: the first ``K`` IMDP robots
 (``planning_agents``, the planning robot first) branch over every action that does not run into
 an obstacle; every other robot takes the CostTracer argmax in that state. Per node the search
-keeps flat arrays over its children (prior ``P``, visits ``N``, value sums ``W``, edge rewards
-``R``, child ids), no per-child objects.
+keeps flat lists over its children (prior ``P``, visits ``N``, value sums ``W``, edge rewards
+``R``, child ids), no per-child objects, built only once the selection passes through the node.
 
 - Prior of a child: product of the branching robots' CostTracer probabilities of their actions,
   normalised over the children; at the root mixed as ``(1 - e) * prior + e * uniform``
@@ -27,10 +27,14 @@ keeps flat arrays over its children (prior ``P``, visits ``N``, value sums ``W``
   lowest index).
 
 Speed. All robots of a new node are evaluated in one call, and evaluations are cached by the
-robot's local :data:`~.imdp.Situation` (what its features depend on), so a situation met again
-anywhere in the tree costs a dict lookup. The search is written as a generator that yields the
-situations it needs evaluated and receives ``(probs, values)``; :func:`search` feeds it from one
-evaluator, :func:`run_lockstep` feeds many trees with one batched call per round.
+robot's local situation (what its features depend on: cell, goal, clipped ``d_best``, robots in
+its window), so a situation met again costs a dict lookup; the cache may live for one decision,
+one robot or a whole in-process fleet (``cache``), which changes no decision because the
+network is a function of the situation. Selection scores only the visited children plus the
+best unvisited one (every unvisited child scores ``A * P``), so a node costs O(visited) Python
+operations. The search is a generator that yields the situation keys it needs evaluated and
+receives ``(probs, values)``; :func:`search` feeds it from one evaluator, :func:`run_lockstep`
+feeds many trees with one features + network call per round.
 """
 
 from __future__ import annotations

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Mapping
@@ -276,11 +277,19 @@ def export_onnx(pt_path: str | os.PathLike, onnx_path: str | os.PathLike) -> Non
     from .train import load_network
 
     net = load_network(pt_path)
-    torch.onnx.export(net, torch.zeros(1, 2, net.config.window, net.config.window), str(onnx_path),
-                      input_names=["features"], output_names=["logits", "value"],
-                      dynamic_axes={"features": {0: "batch"}, "logits": {0: "batch"}, "value": {0: "batch"}},
-                      dynamo=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notices
+        _export(net, onnx_path)
     model = onnx.load(str(onnx_path))
     entry = model.metadata_props.add()
     entry.key, entry.value = "config", json.dumps(net.config.to_dict())
     onnx.save(model, str(onnx_path))
+
+
+def _export(net, onnx_path) -> None:
+    import torch
+
+    torch.onnx.export(net, torch.zeros(1, 2, net.config.window, net.config.window), str(onnx_path),
+                      input_names=["features"], output_names=["logits", "value"],
+                      dynamic_axes={"features": {0: "batch"}, "logits": {0: "batch"}, "value": {0: "batch"}},
+                      dynamo=False)

@@ -1,11 +1,14 @@
-"""Turn a training run's ``.pt`` weights into the files the planners load.
+"""Turn a training run's ``.pt`` file into the files the planners load.
 
-``ship(pt, out_dir, name)`` writes ``<name>.pt`` (torch), ``<name>.npz`` (numpy runtime) and,
-when the ``onnx`` package is installed, ``<name>.onnx`` (onnxruntime) into ``out_dir``.
+``ship(pt, out_dir, name)`` copies the ``.pt`` as ``<name>.pt`` (given a ``checkpoint.pt`` it
+keeps the optimiser and counters, so a run can resume from what the repository holds), and
+writes ``<name>.npz`` (numpy runtime) and, when the ``onnx`` package is installed,
+``<name>.onnx`` (onnxruntime) into ``out_dir``.
 """
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 from .evaluator import export_onnx, load_params, save_npz
@@ -19,9 +22,7 @@ def ship(pt_path: str | Path, out_dir: str | Path, name: str = "costtracer") -> 
     written = []
     pt_out = out_dir / f"{name}.pt"
     if Path(pt_path).resolve() != pt_out.resolve():
-        import torch
-
-        torch.save({"config": config, "state_dict": {k: torch.from_numpy(v) for k, v in params.items()}}, pt_out)
+        shutil.copyfile(pt_path, pt_out)
     written.append(pt_out)
     save_npz(out_dir / f"{name}.npz", params, config)
     written.append(out_dir / f"{name}.npz")

@@ -53,6 +53,7 @@ class TrainConfig:
         bc_expert_share: (start, end) share of environments driven by the expert during cloning,
             decreasing linearly (the rest follow the student, DAgger style; labels always expert).
         checkpoint_minutes: minutes between checkpoints.
+        init_weights: a ``.pt`` file to start the network from (fine-tuning); "" = fresh init.
         env, network, expert: the worlds, the network size and the cloned expert.
     """
 
@@ -73,6 +74,7 @@ class TrainConfig:
     bc_lr: float = 0.0
     bc_expert_share: tuple[float, float] = (1.0, 0.3)
     checkpoint_minutes: float = 5.0
+    init_weights: str = ""
     env: EnvConfig = field(default_factory=EnvConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
@@ -157,6 +159,12 @@ class Trainer:
         self.updates = 0
         self.wall = 0.0  # training seconds over all sessions
         ckpt = self.out / "checkpoint.pt"
+        if config.init_weights and not resume:
+            init = load_network(config.init_weights)
+            if init.config != config.network:
+                raise ValueError(f"TrainConfig.init_weights {config.init_weights} holds network {init.config}, "
+                                 f"config asks for {config.network}")
+            self.net.load_state_dict(init.state_dict())
         if resume:
             if not ckpt.exists():
                 raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")

@@ -11,7 +11,7 @@ fault. Reasons (the keys of the ``rejected`` counts in ``/fleet/metrics``):
 - ``wrong_version``    ``version`` missing or not the version this code speaks
 - ``missing_field`` / ``unexpected_field`` / ``wrong_type`` / ``out_of_range``  the schema's checks
 - ``illegal_action``   ``action`` not in 0..4
-- ``unknown_robot`` / ``wrong_robot`` / ``stale_step`` / ``future_step`` / ``duplicate_move``
+- ``unknown_robot`` / ``wrong_robot`` / ``stale_step`` / ``late_move`` / ``future_step`` / ``duplicate_move``
   semantic checks by the receiver (see :mod:`mats_ros.ros.step_collector`)
 """
 
@@ -28,7 +28,7 @@ from .schemas import SCHEMA_PREFIX, SCHEMA_VERSIONS, validator
 REASONS = (
     "oversize", "malformed_json", "not_an_object", "wrong_schema", "wrong_version", "missing_field",
     "unexpected_field", "wrong_type", "out_of_range", "illegal_action", "unknown_robot", "wrong_robot",
-    "stale_step", "future_step", "duplicate_move",
+    "stale_step", "late_move", "future_step", "duplicate_move",
 )
 
 #: Byte limits per payload kind (an observation lists at most (2R+1)^2 - 1 robots).

@@ -50,7 +50,8 @@ class FleetCoordinator:
     def step_open(self) -> bool:
         return self.collector.is_open
 
-    def begin_step(self, now: float) -> Outbox:
+    def begin_step(self, now: float, deadline_s: Optional[float] = None) -> Outbox:
+        """``deadline_s`` overrides the deadline for this step only (the world gives step 0 longer)."""
         s = self.adapter.state()
         changed = range(len(s.goals)) if self._goal_index is None else np.flatnonzero(s.goal_index != self._goal_index)
         self._goal_index = s.goal_index.copy()
@@ -58,7 +59,7 @@ class FleetCoordinator:
         deadline = self.collector.deadline_s
         observations = [(o.robot, encode_observation(o, deadline))
                         for o in observe_all(s.step, s.positions, s.goals, s.goal_index, self.obs_radius)]
-        self.collector.open(s.step, now)
+        self.collector.open(s.step, now, deadline_s)
         self._opened_at = now
         return Outbox(s.step, goals, observations)
 

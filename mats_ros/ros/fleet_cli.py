@@ -128,14 +128,15 @@ def run(args) -> int:
     final["cpu_s"] = round(fleet.cpu_seconds(), 3)
     if args.json:
         print(json.dumps(final), file=out)
+    late = final["rejected"].get("late_move", 0)
     print(f"final throughput: {final['throughput']:.4f} goals/step ({final['goals_reached']} goals, "
-          f"{final['step']} steps, {final['robots']} robots); missed moves {final['missed_moves']}, "
-          f"rejected payloads {final['rejected_total']}; wall {wall:.1f} s", file=out, flush=True)
+          f"{final['step']} steps, {final['robots']} robots); missed moves {final['missed_moves']} "
+          f"({late} answered late), other rejected payloads {final['rejected_total'] - late}; wall {wall:.1f} s",
+          file=out, flush=True)
     return 0
 
 
 def _log_name(fleet, proc) -> str:
-    import shlex
 
     robots = proc.args[proc.args.index("--robots") + 1] if "--robots" in proc.args else "?"
     return f"planner_{robots}.log"

@@ -45,6 +45,9 @@ def default_processes(robots: int) -> int:
 
 def _die_with_parent() -> None:  # runs in the child between fork and exec
     os.setsid()
+    # A shell's background job starts with SIGINT ignored, and exec keeps that: give the
+    # child the default back so rclpy's handler (and Ctrl-C forwarding) works.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     if sys.platform.startswith("linux"):
         try:
             ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG

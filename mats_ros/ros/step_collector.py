@@ -3,7 +3,8 @@
 The world opens step ``t``, offers every incoming move payload with the time it arrived, and
 closes the step once every robot has answered or the deadline has passed. A robot with no
 accepted move by then waits (action 0) and counts as a missed move. A payload that does not
-belong to the open step is rejected and leaves the step untouched.
+belong to the open step is rejected and leaves the step untouched; a robot's move that comes
+after its step was closed without it is rejected as ``late_move`` (not hostile, just late).
 """
 
 from __future__ import annotations
@@ -32,6 +33,10 @@ class ClosedStep:
     response_ms: tuple[float, ...]
 
 
+#: How many closed steps a late move is still recognised for (older ones are ``stale_step``).
+RECENT_STEPS = 8
+
+
 class StepCollector:
     """Moves of ``num_robots`` robots for the open step; ``deadline_s = 0`` waits forever."""
 
@@ -44,6 +49,8 @@ class StepCollector:
         self.deadline_s = float(deadline_s)
         self.step: Optional[int] = None
         self.current = 0  # the open step, or the next one to open
+        self.step_deadline_s = self.deadline_s
+        self._recent_missed: dict[int, set[int]] = {}  # the last few steps' missed robots
         self._opened_at = 0.0
         self._moves: dict[int, Move] = {}
         self._response_ms: list[float] = []
@@ -52,13 +59,15 @@ class StepCollector:
     def is_open(self) -> bool:
         return self.step is not None
 
-    def open(self, step: int, now: float) -> None:
-        """Start collecting moves for ``step`` (the observations of ``step`` go out now)."""
+    def open(self, step: int, now: float, deadline_s: Optional[float] = None) -> None:
+        """Start collecting moves for ``step`` (the observations of ``step`` go out now).
+        ``deadline_s`` overrides the collector's deadline for this step only."""
         if self.step is not None:
             raise RuntimeError(f"step {self.step} is still open")
         if step < self.current:
             raise ValueError(f"step {step} was already collected (next is {self.current})")
         self.step, self.current, self._opened_at = int(step), int(step), float(now)
+        self.step_deadline_s = self.deadline_s if deadline_s is None else float(deadline_s)
         self._moves, self._response_ms = {}, []
 
     def offer(self, topic_robot: int, text, now: float) -> Union[Move, Rejection]:
@@ -71,6 +80,11 @@ class StepCollector:
         if move.robot != topic_robot:
             return Rejection("wrong_robot", "robot", f"move of robot {move.robot} on robot {topic_robot}'s topic")
         if move.step < self.current:
+            missed = self._recent_missed.get(move.step)
+            if missed is not None and move.robot in missed:
+                missed.discard(move.robot)
+                return Rejection("late_move", "step", f"robot {move.robot}'s move for step {move.step} came after "
+                                                      f"its deadline; the world is at step {self.current}")
             return Rejection("stale_step", "step", f"move for step {move.step}, the world is at step {self.current}")
         if move.step > self.current or self.step is None:
             state = "at" if self.step is not None else "about to open"
@@ -99,7 +113,7 @@ class StepCollector:
         return now - self._opened_at if self.is_open else 0.0
 
     def expired(self, now: float) -> bool:
-        return self.deadline_s > 0 and now - self._opened_at >= self.deadline_s
+        return self.step_deadline_s > 0 and now - self._opened_at >= self.step_deadline_s
 
     def ready(self, now: float) -> bool:
         """True when the open step can be closed: every robot answered or the deadline passed."""
@@ -114,6 +128,8 @@ class StepCollector:
         missed = tuple(i for i in range(self.num_robots) if i not in self._moves)
         decision = tuple(m.decision_ms for m in self._moves.values() if m.decision_ms is not None)
         closed = ClosedStep(self.step, actions, missed, decision, tuple(self._response_ms))
+        self._recent_missed[self.step] = set(missed)
+        self._recent_missed.pop(self.step - RECENT_STEPS, None)
         self.step = None
         self.current += 1
         return closed

@@ -28,6 +28,9 @@ from .spin import make_executor, spin_until
 
 SCENARIO_DEFAULTS = Scenario().ros_parameters()
 NODE_DEFAULTS = {"start_timeout_s": 60.0, "trajectory_file": "", "metrics_stdout": False}
+#: Step 0 waits at least this long when every planner is connected: a planner sends its first
+#: move only once its own writer has matched the world's reader, which can lag the world's view.
+FIRST_STEP_DEADLINE_S = 10.0
 
 
 class WorldSimulator(Node):
@@ -58,7 +61,7 @@ class WorldSimulator(Node):
         self._started_waiting = time.monotonic()
         self._last_report = 0.0
         self._wait_timer = self.create_timer(0.1, self._wait_for_planners)
-        self._deadline_timer = None
+        self._deadline_timer = self._first_timer = None
         if sc.deadline_s > 0:
             self._deadline_timer = self.create_timer(sc.deadline_s, self._on_deadline)
             self._deadline_timer.cancel()
@@ -77,9 +80,13 @@ class WorldSimulator(Node):
                 self.get_logger().info(f"{ready}/{len(self.obs_pubs)} planners connected")
             return
         self._wait_timer.cancel()
+        first_deadline = None
         if ready < len(self.obs_pubs):
             self.get_logger().warning(f"starting with {ready}/{len(self.obs_pubs)} planners after {waited:.1f} s")
-        self._begin_step()
+        elif self.scenario.deadline_s > 0:
+            first_deadline = max(self.scenario.deadline_s, FIRST_STEP_DEADLINE_S)
+            self._first_timer = self.create_timer(first_deadline, self._on_deadline)
+        self._begin_step(first_deadline)
 
     def _report_waiting(self) -> None:
         c = self.coordinator.collector
@@ -88,13 +95,13 @@ class WorldSimulator(Node):
             self.get_logger().info(f"step {c.step}: still waiting for robot(s) {missing[:20]}"
                                    f"{' ...' if len(missing) > 20 else ''} (deadline 0 waits forever)")
 
-    def _begin_step(self) -> None:
-        out = self.coordinator.begin_step(time.monotonic())
+    def _begin_step(self, deadline_s=None) -> None:
+        out = self.coordinator.begin_step(time.monotonic(), deadline_s)
         for robot, text in out.goals:
             self.goal_pubs[robot].publish(String(data=text))
         for robot, text in out.observations:
             self.obs_pubs[robot].publish(String(data=text))
-        if self._deadline_timer is not None:
+        if self._deadline_timer is not None and deadline_s is None:
             self._deadline_timer.reset()
 
     def _on_move(self, robot: int, msg: String) -> None:
@@ -105,13 +112,17 @@ class WorldSimulator(Node):
             self._finish_step()
 
     def _on_deadline(self) -> None:
-        self._deadline_timer.cancel()
-        if self.coordinator.step_open:
+        self._cancel_deadlines()
+        if self.coordinator.ready(time.monotonic()):
             self._finish_step()
 
+    def _cancel_deadlines(self) -> None:
+        for timer in (self._deadline_timer, self._first_timer):
+            if timer is not None:
+                timer.cancel()
+
     def _finish_step(self) -> None:
-        if self._deadline_timer is not None:
-            self._deadline_timer.cancel()
+        self._cancel_deadlines()
         metrics = self.coordinator.finish_step(time.monotonic())
         if metrics["missed_last_step"]:
             self.get_logger().warning(f"step {metrics['step'] - 1}: no move from robot(s) "
