@@ -342,3 +342,54 @@ def test_every_config_file_is_a_valid_scenario_that_fits_its_map():
         s = Scenario.from_yaml(path)
         make_instance(load_map(s.map), s.robots, s.seed, s.obs_radius)
         assert s.planner in planner_names(), path
+
+
+
+class ScriptedFleet:
+    """A stand-in warehouse bridge: two robots shuttling on a 1x4 corridor, positions from a script."""
+
+    grid = parse_pogema_text("....")
+
+    def __init__(self, robots=2, steps=3, **_):
+        self.t, self.steps = 0, steps
+        self.positions = np.array([[0, 0], [0, 3]])
+
+    num_robots = property(lambda self: len(self.positions))
+    done = property(lambda self: self.t >= self.steps)
+
+    def state(self):
+        from mats_ros.ros.fleet_adapter import FleetState
+
+        return FleetState(self.t, self.positions.copy(), np.array([[0, 3], [0, 0]]), np.zeros(2, dtype=np.int64))
+
+    def apply(self, actions):
+        from mats_ros.ros.fleet_adapter import AppliedStep
+
+        self.positions[:, 1] += np.where(actions == 4, 1, np.where(actions == 3, -1, 0))
+        self.t += 1
+        return AppliedStep(self.t - 1, np.asarray(actions), np.zeros(2, dtype=bool))
+
+
+def make_scripted_fleet(**kw):
+    return ScriptedFleet(**kw)
+
+
+def test_the_world_drives_any_fleet_adapter_named_by_configuration():
+    from mats_ros.ros.fleet_adapter import make_adapter
+
+    assert isinstance(make_adapter("simulator", load_map("random-8-0-0"), 3, 0, 5, 5), SimulatedFleet)
+    fleet = make_adapter(f"{__name__}:make_scripted_fleet", ScriptedFleet.grid, 2, 0, 3, 5)
+    coordinator = FleetCoordinator(fleet, 3, deadline_s=0.5)
+    out = coordinator.begin_step(0.0)
+    assert [json.loads(t)["position"] for _, t in out.observations] == [[0, 0], [0, 3]]
+    coordinator.offer(0, move(0, 0, 4), 0.1)
+    assert coordinator.ready(0.6)  # robot 1 missed: it waits
+    coordinator.finish_step(0.6)
+    assert coordinator.trajectory[-1].tolist() == [[0, 1], [0, 3]]
+    assert coordinator.metrics.missed_by_robot == {1: 1}
+    with pytest.raises(ValueError, match="fleet_adapter"):
+        make_adapter("no_such_module:x", ScriptedFleet.grid, 2, 0, 3, 5)
+    with pytest.raises(ValueError, match="fleet_adapter must be"):
+        make_adapter("bridge", ScriptedFleet.grid, 2, 0, 3, 5)
+    with pytest.raises(ValueError, match="has 2 robots, the scenario says 5"):
+        make_adapter(f"{__name__}:make_scripted_fleet", ScriptedFleet.grid, 5, 0, 3, 5)

@@ -5,6 +5,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -69,11 +70,15 @@ def test_sigterm_stops_every_process_the_fleet_command_started(tmp_path, cleanup
                     "--processes", "2", "--domain-id", str(domain_id_for(201, os.getpid())), "--workdir", str(workdir))
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     cleanup.append(proc)
+    guard = threading.Timer(90, proc.kill)  # readline below must not hang the suite
+    guard.start()
+    request_cleanup = guard.cancel
     first = proc.stdout.readline()
     assert first.startswith("fleet: 4 robots"), first
     progress = proc.stdout.readline()  # the first step's progress line: the fleet is running
     assert progress.startswith("step "), progress
     assert len(set(processes_mentioning(str(workdir))) - {proc.pid}) == 3  # world + 2 planner processes
+    request_cleanup()
     proc.send_signal(signal.SIGTERM)
     proc.communicate(timeout=60)
     assert proc.returncode == 130

@@ -373,3 +373,17 @@ def test_single_planner_nodes_started_like_ros2_run_drive_the_world(fleet_run):
     assert world.wait(timeout=30) == 0
     reference = run_episode(load_map("random-10-10-2"), 2, 8, "greedy", 16, record=True)
     assert np.array_equal(np.array(load_trajectory(run)["positions"]), reference.positions)
+
+
+def test_mats_lp_planners_batched_per_process_decide_like_the_in_process_run(fleet_run):
+    """The paper's planner: each planner process decides its robots together (act_batch, deadline 0)."""
+    sc = Scenario(map="random-16-10-1", robots=6, seed=3, steps=8, deadline_s=0, planner="mats-lp")
+    run = fleet_run(sc, domain_base=181)
+    run.start_planners(0, 2)
+    run.start_planners(3, 5)
+    world = run.start_world()
+    watch = WorldWatch(world)
+    watch.until(lambda: watch.final is not None, timeout=120)
+    assert world.wait(timeout=30) == 0
+    reference = run_episode(load_map("random-16-10-1"), 6, 3, "mats-lp", 8, record=True)
+    assert np.array_equal(np.array(load_trajectory(run)["positions"]), reference.positions)

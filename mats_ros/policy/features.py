@@ -19,7 +19,8 @@ inverted *per window*:
 
 Everything here is numpy. :class:`FeatureContext` precomputes the padded obstacle map and keeps
 padded cost-to-go fields per goal (from :class:`~mats_ros.core.distances.CostToGo`), so a batch
-is a few fancy-indexing gathers (about a microsecond per row at batch 1000).
+is a few fancy-indexing gathers: measured ~3 us per row at batch 64, ~9 at batch 8 and ~100 us
+for a single row (`bench/bench_inference.py`).
 """
 
 from __future__ import annotations
@@ -162,7 +163,8 @@ def features_batch(ctx: FeatureContext, centres: np.ndarray, goals: np.ndarray, 
         goals: ``int [B, 2]`` each robot's current goal.
         d_best: ``int [B]`` smallest distance to the goal since it was assigned.
         occupancy: ``bool [S, H, W]`` robot cells of each simulated state (or ``[H, W]``, one
-            state for every row); see :meth:`FeatureContext.occupancy`.
+            state for every row), the row's own robot included (channel 0 shows exactly these
+            cells); see :meth:`FeatureContext.occupancy`.
         state: ``int [B]`` the state (first index of ``occupancy``) of each row; default: row
             ``b`` uses state ``b`` when ``S == B``, state 0 when ``S == 1``.
         out: optional ``float32 [B, 2, m, m]`` to write into.

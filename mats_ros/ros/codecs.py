@@ -179,6 +179,13 @@ def encode_observation(obs: Observation, deadline_s: Optional[float] = None) -> 
 
 def decode_observation(text: Any, robot: int, grid: Optional[GridMap] = None) -> Union[Observation, Rejection]:
     """An observation addressed to ``robot``; with ``grid``, every cell must lie on the map."""
+    decoded = decode_observation_and_deadline(text, robot, grid)
+    return decoded if isinstance(decoded, Rejection) else decoded[0]
+
+
+def decode_observation_and_deadline(text: Any, robot: int, grid: Optional[GridMap] = None
+                                    ) -> Union[tuple[Observation, Optional[float]], Rejection]:
+    """:func:`decode_observation` plus the payload's ``deadline_s`` (None when absent)."""
     data = decode("observation", text)
     if isinstance(data, Rejection):
         return data
@@ -190,7 +197,8 @@ def decode_observation(text: Any, robot: int, grid: Optional[GridMap] = None) ->
         for field, (r, c) in cells:
             if not grid.is_free(r, c):
                 return Rejection("out_of_range", field, f"cell {(r, c)} is not a free cell of the map")
-    return Observation.from_dict(data)
+    deadline = data.get("deadline_s")
+    return Observation.from_dict(data), None if deadline is None else float(deadline)
 
 
 # ----------------------------------------------------------------------------- goals and metrics

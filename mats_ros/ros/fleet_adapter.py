@@ -86,3 +86,29 @@ class SimulatedFleet:
     def apply(self, actions: np.ndarray) -> AppliedStep:
         r = self.world.step(np.asarray(actions, dtype=np.int64))
         return AppliedStep(r.step, r.executed, r.reached)
+
+
+def make_adapter(spec: str, grid: GridMap, robots: int, seed: int, steps: int, obs_radius: int) -> FleetAdapter:
+    """The fleet named by the world's ``fleet_adapter`` parameter.
+
+    ``"simulator"`` is :class:`SimulatedFleet`; ``"package.module:factory"`` calls
+    ``factory(grid=..., robots=..., seed=..., steps=..., obs_radius=...)`` of a bridge, which must
+    return a :class:`FleetAdapter`. Errors name the parameter.
+    """
+    if spec == "simulator":
+        return SimulatedFleet(grid, robots, seed, steps, obs_radius)
+    module_name, _, attr = spec.partition(":")
+    if not module_name or not attr:
+        raise ValueError(f"fleet_adapter must be 'simulator' or 'package.module:factory', got {spec!r}")
+    import importlib
+
+    try:
+        factory = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"fleet_adapter {spec!r} cannot be loaded: {exc}") from exc
+    adapter = factory(grid=grid, robots=robots, seed=seed, steps=steps, obs_radius=obs_radius)
+    if not isinstance(adapter, FleetAdapter):
+        raise ValueError(f"fleet_adapter {spec!r} returned {type(adapter).__name__}, which is not a FleetAdapter")
+    if adapter.num_robots != robots:
+        raise ValueError(f"fleet_adapter {spec!r} has {adapter.num_robots} robots, the scenario says {robots}")
+    return adapter

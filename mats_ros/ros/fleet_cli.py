@@ -137,6 +137,5 @@ def run(args) -> int:
 
 
 def _log_name(fleet, proc) -> str:
-
     robots = proc.args[proc.args.index("--robots") + 1] if "--robots" in proc.args else "?"
     return f"planner_{robots}.log"

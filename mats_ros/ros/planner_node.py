@@ -29,9 +29,10 @@ from std_msgs.msg import String
 from ..core.distances import CostToGo
 from ..core.grid import GridMap
 from ..eval.runner import planner_rng
+from ..planning.protocol import act_all
 from ..planning.registry import make_planner, planner_names
 from . import map_codec, qos, topics
-from .codecs import Rejection, decode_goal, decode_observation, encode_move
+from .codecs import Rejection, decode_goal, decode_observation_and_deadline, encode_move
 from .scenario import parse_planner_config
 from .spin import make_executor, spin_until
 
@@ -49,8 +50,47 @@ class SharedMaps:
         return self._maps[key]
 
 
+class BatchDecider:
+    """Per process: the observations every hosted robot got for one step are decided together
+    through the planner class's ``act_batch`` (the same decisions as ``act``, fewer evaluator
+    calls; ~3x faster for mats-lp here). Only when the world waits forever (``deadline_s`` 0):
+    with a deadline each robot decides on its own so early moves are not held back by a batch."""
+
+    def __init__(self, robots: int, window_s: float = 0.05):
+        self.robots = int(robots)
+        self.window_s = float(window_s)
+        self._pending: dict = {}
+        self._timer = None
+
+    def attach(self, node: Node) -> None:
+        self._timer = node.create_timer(self.window_s, self.flush)
+        self._timer.cancel()
+
+    def submit(self, node: "PlannerNode", obs) -> None:
+        if node.robot in self._pending:
+            self.flush()
+        self._pending[node.robot] = (node, obs)
+        if len(self._pending) >= self.robots or self._timer is None:
+            self.flush()
+        elif self._timer.is_canceled():
+            self._timer.reset()  # a robot that gets no observation must not stall the others
+
+    def flush(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+        items, self._pending = list(self._pending.values()), {}
+        if not items:
+            return
+        t0 = time.perf_counter()
+        actions = act_all([n.planner for n, _ in items], [o for _, o in items])
+        ms = 1000.0 * (time.perf_counter() - t0) / len(items)
+        for (node, obs), action in zip(items, actions):
+            node.send_move(obs.step, action, ms)
+
+
 class PlannerNode(Node):
-    def __init__(self, robot: Optional[int] = None, shared: Optional[SharedMaps] = None, **kwargs):
+    def __init__(self, robot: Optional[int] = None, shared: Optional[SharedMaps] = None,
+                 batch: Optional[BatchDecider] = None, **kwargs):
         overrides = [] if robot is None else [Parameter("robot", value=int(robot))]
         namespace = kwargs.pop("namespace", None) or (topics.robot_namespace(robot) if robot is not None else None)
         super().__init__("planner", namespace=namespace, parameter_overrides=overrides,
@@ -68,6 +108,7 @@ class PlannerNode(Node):
             raise ValueError(f"parameter 'planner': unknown planner {self.planner_name!r}; "
                              f"known: {', '.join(sorted(planner_names()))}")
         self.shared = shared or SharedMaps()
+        self.batch = batch
         # Relative names resolve in the node's namespace; without one, use robot_<i>/...
         prefix = "" if self.get_namespace() != "/" else topics.robot_namespace(self.robot) + "/"
         self.move_pub = self.create_publisher(String, prefix + "move", qos.MOVE_WRITER)
@@ -107,18 +148,24 @@ class PlannerNode(Node):
         self._decide(msg.data)
 
     def _decide(self, text: str) -> None:
-        obs = decode_observation(text, self.robot, self.grid)
-        if isinstance(obs, Rejection):
+        decoded = decode_observation_and_deadline(text, self.robot, self.grid)
+        if isinstance(decoded, Rejection):
             self.rejected += 1
-            self.get_logger().warning(f"rejected an observation: {obs}")
+            self.get_logger().warning(f"rejected an observation: {decoded}")
             return
+        obs, deadline_s = decoded
         if obs.step <= self.last_step:
             return  # already answered (a re-delivered latched sample)
+        self.last_step = obs.step
+        if self.batch is not None and deadline_s == 0 and hasattr(type(self.planner), "act_batch"):
+            self.batch.submit(self, obs)
+            return
         t0 = time.perf_counter()
         action = int(self.planner.act(obs))
-        ms = 1000.0 * (time.perf_counter() - t0)
-        self.last_step = obs.step
-        self.outbox = String(data=encode_move(self.robot, obs.step, action, ms))
+        self.send_move(obs.step, action, 1000.0 * (time.perf_counter() - t0))
+
+    def send_move(self, step: int, action: int, decision_ms: float) -> None:
+        self.outbox = String(data=encode_move(self.robot, step, action, decision_ms))
         self._flush()
 
     def _flush(self) -> None:
@@ -169,7 +216,9 @@ def main(args=None) -> int:
     try:
         shared = SharedMaps()
         robots = parse_robots(opts.robots) if opts.robots else [None]
-        nodes = [PlannerNode(robot=r, shared=shared) for r in robots]
+        batch = BatchDecider(len(robots))
+        nodes = [PlannerNode(robot=r, shared=shared, batch=batch) for r in robots]
+        batch.attach(nodes[0])
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)

@@ -16,18 +16,19 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
+from nav_msgs.msg import OccupancyGrid
 from std_msgs.msg import Float64, String
 
 from ..core.maps import load_map
 from . import map_codec, qos, topics
 from .codecs import Rejection
 from .coordinator import FleetCoordinator
-from .fleet_adapter import SimulatedFleet
+from .fleet_adapter import make_adapter
 from .scenario import Scenario
 from .spin import make_executor, spin_until
 
 SCENARIO_DEFAULTS = Scenario().ros_parameters()
-NODE_DEFAULTS = {"start_timeout_s": 60.0, "trajectory_file": "", "metrics_stdout": False}
+NODE_DEFAULTS = {"fleet_adapter": "simulator", "start_timeout_s": 60.0, "trajectory_file": "", "metrics_stdout": False}
 #: Step 0 waits at least this long when every planner is connected: a planner sends its first
 #: move only once its own writer has matched the world's reader, which can lag the world's view.
 FIRST_STEP_DEADLINE_S = 10.0
@@ -45,11 +46,11 @@ class WorldSimulator(Node):
         self.metrics_stdout = bool(values["metrics_stdout"])
         sc = self.scenario
         grid = load_map(sc.map)
-        self.coordinator = FleetCoordinator(SimulatedFleet(grid, sc.robots, sc.seed, sc.steps, sc.obs_radius),
-                                            sc.steps, sc.deadline_s, sc.obs_radius)
+        adapter = make_adapter(str(values["fleet_adapter"]), grid, sc.robots, sc.seed, sc.steps, sc.obs_radius)
+        self.coordinator = FleetCoordinator(adapter, sc.steps, sc.deadline_s, sc.obs_radius)
         self.finished = False
         n = sc.robots
-        self.map_pub = self.create_publisher(type(map_codec.to_msg(grid)), topics.MAP, qos.MAP)
+        self.map_pub = self.create_publisher(OccupancyGrid, topics.MAP, qos.MAP)
         self.throughput_pub = self.create_publisher(Float64, topics.THROUGHPUT, qos.FLEET)
         self.metrics_pub = self.create_publisher(String, topics.METRICS, qos.FLEET)
         self.obs_pubs = [self.create_publisher(String, topics.robot_topic(i, "observation"), qos.LATCHED) for i in range(n)]
@@ -57,7 +58,7 @@ class WorldSimulator(Node):
         self.move_subs = [self.create_subscription(String, topics.robot_topic(i, "move"),
                                                    lambda msg, i=i: self._on_move(i, msg), qos.MOVE_READER)
                           for i in range(n)]
-        self.map_pub.publish(map_codec.to_msg(grid))
+        self.map_pub.publish(map_codec.to_msg(adapter.grid))
         self._started_waiting = time.monotonic()
         self._last_report = 0.0
         self._wait_timer = self.create_timer(0.1, self._wait_for_planners)
