@@ -20,6 +20,8 @@ import statistics
 import threading
 import time
 
+from mats_ros.core.maps import load_map
+from mats_ros.eval.runner import run_episode
 from mats_ros.ros.fleet_processes import FleetRun, default_processes, split_robots
 from mats_ros.ros.scenario import Scenario
 
@@ -82,7 +84,20 @@ def bench(robots: int, steps: int, planner: str, map_name: str, processes: int |
         "decision_ms_median": final["decision_ms"]["median"],
         "throughput": final["throughput"], "missed_moves": final["missed_moves"],
         "total_wall_s": round(total_wall, 2),
+        **in_process_baseline(robots, steps, planner, map_name, final["throughput"]),
     }
+
+
+def in_process_baseline(robots: int, steps: int, planner: str, map_name: str, fleet_throughput: float) -> dict:
+    """The same episode in one process (mats_ros.eval.runner): the cost of the world + planners
+    without DDS, timed right after the fleet run so machine load hits both alike."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    result = run_episode(load_map(map_name), robots, 0, planner, steps)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    if abs(result.throughput - fleet_throughput) > 1e-5:  # metrics round to 6 digits
+        raise RuntimeError(f"in-process throughput {result.throughput} != fleet {fleet_throughput}")
+    return {"in_process_wall_ms_per_step": round(1000 * wall / steps, 2),
+            "in_process_cpu_ms_per_robot_step": round(1000 * cpu / (steps * robots), 3)}
 
 
 def main() -> None:
@@ -99,11 +114,12 @@ def main() -> None:
         print(json.dumps(rows, indent=1))
         return
     print(f"{'robots':>6} {'procs':>5} {'wall ms/step':>12} {'world step ms':>13} {'CPU ms/robot-step':>17} "
-          f"{'(mean)':>7} {'throughput':>10} {'total s':>7}")
+          f"{'(mean)':>7} {'throughput':>10} {'total s':>7} {'in-proc ms/step':>15} {'in-proc CPU ms/robot-step':>25}")
     for r in rows:
         print(f"{r['robots']:>6} {r['planner_processes']:>5} {r['wall_ms_per_step_median']:>12} "
               f"{r['world_step_ms_median']:>13} {r['cpu_ms_per_robot_step_median']:>17} "
-              f"{r['cpu_ms_per_robot_step_mean']:>7} {r['throughput']:>10.4f} {r['total_wall_s']:>7}")
+              f"{r['cpu_ms_per_robot_step_mean']:>7} {r['throughput']:>10.4f} {r['total_wall_s']:>7} "
+              f"{r['in_process_wall_ms_per_step']:>15} {r['in_process_cpu_ms_per_robot_step']:>25}")
     for r in rows:
         print("  " + r["command"])
 
