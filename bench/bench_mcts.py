@@ -43,9 +43,9 @@ class Timers:
         orig_f, orig_s = self._orig_features, self._orig_step
         clock = time.process_time
 
-        def features(ctx, keys):
+        def features(ctx, keys, *rest):
             t = clock()
-            out = orig_f(ctx, keys)
+            out = orig_f(ctx, keys, *rest)
             sec["features"] += clock() - t
             return out
 

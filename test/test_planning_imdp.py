@@ -100,11 +100,12 @@ def test_situation_features_equal_the_policys_features_of_the_observation():
     np.testing.assert_array_equal(ctx.features(keys)[0], theirs)
 
 
+@pytest.mark.parametrize("normalisation", ["window", "centre"])
 @pytest.mark.parametrize("name", ["random-16-25-5", "warehouse", "maze-15-2-1"])
-def test_fast_features_equal_the_policys_features_batch_on_random_states(name):
+def test_fast_features_equal_the_policys_features_batch_on_random_states(name, normalisation):
     grid = load_map(name)
     ctg = CostToGo(grid)
-    ctx, fctx = MapContext(grid, ctg, 5), FeatureContext(grid, 5, ctg)
+    ctx, fctx = MapContext(grid, ctg, 5), FeatureContext(grid, 5, ctg, normalisation=normalisation)
     rng = np.random.default_rng(2)
     free = [tuple(int(v) for v in c) for c in np.argwhere(grid.free)]
     for trial in range(30):
@@ -118,4 +119,4 @@ def test_fast_features_equal_the_policys_features_batch_on_random_states(name):
         live = [u for u in range(n) if not state.frozen[u]]
         keys = model.situation_keys(state, live)
         ref = situation_features(fctx, model.situations_of(state, list(zip(live, keys))))
-        np.testing.assert_array_equal(ctx.features(keys), ref)
+        np.testing.assert_array_equal(ctx.features(keys, normalisation), ref)

@@ -125,7 +125,11 @@ def test_search_result_shapes_and_counts():
     assert nc == 4 * 3
     assert r.joint_actions.shape == (nc, 2) and r.prior.shape == (nc,) and r.q_values.shape == (nc,)
     assert r.visit_counts.sum() == r.expansions == 50
-    assert r.evaluations + r.cache_hits >= 2 * 51 - 2 * 50  # every node's live robots, root included
+    # every robot still in play at every node (root included) is either evaluated or a cache hit
+    uncached = decide(ctx, fctx, o, UniformEvaluator(0.0), MatsLpConfig(expansions=50, cache="off"))
+    assert uncached.cache_hits == 0 and r.cache_hits > 0
+    assert r.evaluations + r.cache_hits == uncached.evaluations <= 2 * 51
+    np.testing.assert_array_equal(r.visit_counts, uncached.visit_counts)
     np.testing.assert_allclose(r.prior.sum(), 1.0)
     # root prior = 0.4 * uniform-evaluator prior (uniform) + 0.6 * uniform
     np.testing.assert_allclose(r.prior, 1.0 / nc)

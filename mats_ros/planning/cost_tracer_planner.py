@@ -71,13 +71,14 @@ def shared_evaluator(weights: Optional[str], runtime: str) -> Evaluator:
     return ev
 
 
-def shared_context(grid: GridMap, obs_radius: int, cost_to_go: CostToGo | None) -> FeatureContext:
-    """One :class:`FeatureContext` per map object and radius (kept for the 8 most recent maps)."""
-    key = hash((id(grid), obs_radius))
+def shared_context(grid: GridMap, obs_radius: int, cost_to_go: CostToGo | None,
+                   normalisation: str = "window") -> FeatureContext:
+    """One :class:`FeatureContext` per map object, radius and normalisation (8 most recent kept)."""
+    key = hash((id(grid), obs_radius, normalisation))
     hit = _CONTEXTS.get(key)
     if hit is not None and hit[0] is grid:
         return hit[1]
-    ctx = FeatureContext(grid, obs_radius, cost_to_go)
+    ctx = FeatureContext(grid, obs_radius, cost_to_go, normalisation=normalisation)
     if len(_CONTEXTS) >= 8:
         _CONTEXTS.pop(next(iter(_CONTEXTS)))
     _CONTEXTS[key] = (grid, ctx)
@@ -103,7 +104,8 @@ class CostTracerPlanner:
             if 2 * observation.obs_radius + 1 != self.evaluator.m:
                 raise ValueError(f"observation radius {observation.obs_radius} does not fit the network's "
                                  f"{self.evaluator.m}x{self.evaluator.m} window")
-            self._ctx = shared_context(self.grid, observation.obs_radius, self.cost_to_go)
+            self._ctx = shared_context(self.grid, observation.obs_radius, self.cost_to_go,
+                                       self.evaluator.normalisation)
         return self._ctx
 
     def _remember(self, observation: Observation) -> int:

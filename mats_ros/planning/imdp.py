@@ -116,11 +116,15 @@ class MapContext:
         self._bank_used += 1
         self._fields[key] = row.tolist()
 
-    def features(self, keys: Sequence[tuple]) -> np.ndarray:
+    def features(self, keys: Sequence[tuple], normalisation: str = "window") -> np.ndarray:
         """``float32 [B, 2, m, m]`` CostTracer features of situation keys (see
         :meth:`Imdp.situation_keys`); the same numbers as :func:`mats_ros.policy.features.features_batch`
-        (a test holds them equal), computed on flat ids without building occupancy maps."""
+        with the same ``normalisation`` (``"window"`` or ``"centre"``; a test holds them equal),
+        computed on flat ids without building occupancy maps."""
         from ..policy.features import BLOCKED_VALUE, progress_signal
+
+        if normalisation not in ("window", "centre"):
+            raise ValueError(f"normalisation must be 'window' or 'centre', got {normalisation!r}")
 
         b = len(keys)
         m = 2 * self.radius + 1
@@ -132,15 +136,20 @@ class MapContext:
         d_best = np.fromiter((k[2] for k in keys), dtype=np.int64, count=b)
         d = self._bank[slots[:, None], cells[:, None] + self._window_flat[None, :]]  # int32 [B, m*m]
         valid = d < UNREACHABLE
-        big = np.int32(UNREACHABLE)
-        d_min = np.where(valid, d, big).min(axis=1)
-        d_max = np.where(valid, d, -1).max(axis=1)
-        span = (d_max - d_min).astype(np.float32)
-        span[span <= 0] = 1.0
-        cost = (d_max[:, None] - d).astype(np.float32) / span[:, None]
-        np.copyto(cost, np.float32(BLOCKED_VALUE), where=~valid)
         centre = (m * m) // 2
-        cost[:, centre] = progress_signal(d[:, centre], d_best)
+        d_now = d[:, centre]
+        if normalisation == "window":
+            big = np.int32(UNREACHABLE)
+            d_min = np.where(valid, d, big).min(axis=1)
+            d_max = np.where(valid, d, -1).max(axis=1)
+            span = (d_max - d_min).astype(np.float32)
+            span[span <= 0] = 1.0
+            cost = (d_max[:, None] - d).astype(np.float32) / span[:, None]
+        else:
+            diff = (d_now[:, None] - np.minimum(d, 1 << 16)).astype(np.float32)
+            cost = np.clip(0.5 + diff / np.float32(4 * self.radius), 0.0, 1.0)
+        np.copyto(cost, np.float32(BLOCKED_VALUE), where=~valid)
+        cost[:, centre] = progress_signal(d_now, d_best)
         out[:, 1] = cost
         index = self._window_index
         rows, cols = [], []
@@ -317,7 +326,7 @@ class Imdp:
         return total
 
 
-def situation_features(feature_ctx, situations: Sequence[Situation]) -> np.ndarray:
+def situation_features(feature_ctx, situations: Sequence[Situation]) -> np.ndarray:  # reference path
     """``float32 [B, 2, m, m]`` CostTracer features of ``B`` situations (one batched call of
     :func:`mats_ros.policy.features.features_batch`, the policy's own feature code)."""
     from ..policy.features import features_batch

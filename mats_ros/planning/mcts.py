@@ -174,7 +174,8 @@ class SearchResult:
     seconds_total: float = 0.0
 
 
-#: ``evaluate(features float32 [B, 2, m, m]) -> (probs float [B, 5], values float [B])``.
+#: ``evaluate(features float32 [B, 2, m, m]) -> (probs float [B, 5], values float [B])``; an optional
+#: ``normalisation`` attribute names the features it expects (see :func:`feature_normalisation`).
 Evaluator = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 #: Yields the situation keys it needs evaluated (:meth:`.imdp.Imdp.situation_keys`), receives
@@ -415,12 +416,13 @@ def search(root_state: ImdpState | None, model: Imdp, evaluator: Evaluator, conf
     """
     gen = search_coroutine(model, config, rng, root_state, cache)
     features = model.ctx.features
+    norm = feature_normalisation(evaluator)
     spent = 0.0
     try:
         request = next(gen)
         while True:
             t0 = time.perf_counter()
-            answer = evaluator(features(request))
+            answer = evaluator(features(request, norm))
             spent += time.perf_counter() - t0
             request = gen.send(answer)
     except StopIteration as stop:
@@ -436,6 +438,7 @@ def run_lockstep(coroutines: Sequence[SearchCoroutine], evaluator: Evaluator, ma
     ``map_ctx``: the :class:`~.imdp.MapContext` every tree's IMDP was built on.
     """
     features = map_ctx.features
+    norm = feature_normalisation(evaluator)
     results: list[Optional[SearchResult]] = [None] * len(coroutines)
     spent = [0.0] * len(coroutines)
     pending: list[tuple[int, list]] = []
@@ -447,7 +450,7 @@ def run_lockstep(coroutines: Sequence[SearchCoroutine], evaluator: Evaluator, ma
     while pending:
         batch = [s for _, req in pending for s in req]
         t0 = time.perf_counter()
-        probs, vals = evaluator(features(batch))
+        probs, vals = evaluator(features(batch, norm))
         dt = (time.perf_counter() - t0) / len(batch)
         nxt = []
         lo = 0
@@ -461,6 +464,12 @@ def run_lockstep(coroutines: Sequence[SearchCoroutine], evaluator: Evaluator, ma
             lo = hi
         pending = nxt
     return [_with_eval_time(r, s) for r, s in zip(results, spent)]
+
+
+def feature_normalisation(evaluator) -> str:
+    """The cost-channel normalisation the evaluator's weights were trained with (its
+    ``normalisation`` attribute; ``"window"``, the paper's, when it has none)."""
+    return getattr(evaluator, "normalisation", "window")
 
 
 def _with_eval_time(result: SearchResult, seconds: float) -> SearchResult:

@@ -8,7 +8,9 @@ Three runtimes compute the same function from the same weights:
 - ``torch``: the training network under ``torch.inference_mode``.
 
 Weights files: ``*.npz`` (numpy arrays named like the torch ``state_dict`` plus a ``config``
-JSON string), ``*.pt`` (``{"config", "state_dict"}``, see :mod:`.train`), ``*.onnx``.
+JSON string), ``*.pt`` (``{"config", "state_dict"}``, see :mod:`.train`), ``*.onnx``. Each also
+records the feature normalisation it was trained with (``normalisation``; files without it are
+``"window"``); :attr:`Evaluator.normalisation` tells planners which features to build.
 The shipped weights live in ``mats_ros/policy/weights/`` and are found through the package
 (:func:`shipped_weights`), never through the working directory.
 """
@@ -158,6 +160,7 @@ class Evaluator:
             self.path = _find_weights(weights, (".npz", ".pt") if runtime == "numpy" else (".pt", ".npz"))
             params, config = load_params(self.path)
             self.config = config
+            self.normalisation = load_normalisation(self.path)
             if runtime == "numpy":
                 self._np = NumpyCostTracer(params, config)
             else:
@@ -174,6 +177,7 @@ class Evaluator:
         self._sess = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
         meta = self._sess.get_modelmeta().custom_metadata_map
         self.config = json.loads(meta["config"]) if "config" in meta else {"window": 11}
+        self.normalisation = meta.get("normalisation", "window")
 
     def _init_torch(self, params, config, threads: int) -> None:
         import torch
@@ -252,7 +256,7 @@ def load_params(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
             if "config" not in data:
                 raise ValueError(f"{path}: not a CostTracer weights file (no 'config' entry)")
             config = json.loads(str(data["config"]))
-            params = {k: data[k] for k in data.files if k != "config"}
+            params = {k: data[k] for k in data.files if k not in ("config", "normalisation")}
         return params, config
     if path.suffix == ".pt":
         import torch
@@ -264,9 +268,29 @@ def load_params(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
     raise ValueError(f"{path}: unknown weights format {path.suffix!r} (expected .npz or .pt)")
 
 
-def save_npz(path: str | os.PathLike, params: Mapping[str, np.ndarray], config: Mapping) -> None:
-    """Write numpy weights (``config`` as a JSON string entry)."""
-    np.savez(path, config=np.array(json.dumps(dict(config))), **{k: np.asarray(v, np.float32) for k, v in params.items()})
+def save_npz(path: str | os.PathLike, params: Mapping[str, np.ndarray], config: Mapping,
+             normalisation: str = "window") -> None:
+    """Write numpy weights (``config`` as a JSON string entry, plus the features' normalisation)."""
+    np.savez(path, config=np.array(json.dumps(dict(config))), normalisation=np.array(normalisation),
+             **{k: np.asarray(v, np.float32) for k, v in params.items()})
+
+
+def load_normalisation(path: str | os.PathLike) -> str:
+    """The feature normalisation a weights file was trained with (``"window"`` if unrecorded)."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        with np.load(path, allow_pickle=False) as data:
+            return str(data["normalisation"]) if "normalisation" in data.files else "window"
+    if path.suffix == ".pt":
+        import torch
+
+        return str(torch.load(path, map_location="cpu", weights_only=False).get("normalisation", "window"))
+    if path.suffix == ".onnx":
+        import onnxruntime as ort
+
+        meta = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).get_modelmeta()
+        return meta.custom_metadata_map.get("normalisation", "window")
+    raise ValueError(f"{path}: unknown weights format {path.suffix!r}")
 
 
 def export_onnx(pt_path: str | os.PathLike, onnx_path: str | os.PathLike) -> None:
@@ -281,8 +305,9 @@ def export_onnx(pt_path: str | os.PathLike, onnx_path: str | os.PathLike) -> Non
         warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notices
         _export(net, onnx_path)
     model = onnx.load(str(onnx_path))
-    entry = model.metadata_props.add()
-    entry.key, entry.value = "config", json.dumps(net.config.to_dict())
+    for key, value in (("config", json.dumps(net.config.to_dict())), ("normalisation", load_normalisation(pt_path))):
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
     onnx.save(model, str(onnx_path))
 
 

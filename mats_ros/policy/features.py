@@ -16,6 +16,15 @@ inverted *per window*:
   since the goal was assigned (so ``-1/64`` while it keeps making progress).
 
 ``d_min``/``d_max`` are taken over the window *including* the centre cell's own distance.
+This is normalisation ``"window"`` (the paper's description).
+
+Normalisation ``"centre"`` keeps everything else but scales each free reachable cell relative to
+the robot's own distance ``d_c`` with a fixed step: ``clip(0.5 + (d_c - d) / (4R), 0, 1)``. On an
+open map that spans the window exactly (``|d_c - d| <= 2R``); in a maze, where the window's
+distances can span 60 steps, one step toward the goal stays ``1/(4R)`` (0.05) instead of
+shrinking to ``1/span``, and cells more than ``2R`` steps away saturate. The network must be
+trained with the normalisation it is used with; weights files record theirs (see
+:mod:`.evaluator`).
 
 Everything here is numpy. :class:`FeatureContext` precomputes the padded obstacle map and keeps
 padded cost-to-go fields per goal (from :class:`~mats_ros.core.distances.CostToGo`), so a batch
@@ -37,6 +46,9 @@ from ..core.observation import Observation
 PROGRESS_SCALE = 64.0
 #: Value of obstacles / off-map / unreachable cells in the cost channel.
 BLOCKED_VALUE = -1.0
+#: Cost-channel normalisations (see the module docstring).
+NORMALISATIONS = ("window", "centre")
+DEFAULT_NORMALISATION = "window"
 
 
 def progress_signal(d_now, d_best) -> np.ndarray:
@@ -55,15 +67,19 @@ class FeatureContext:
         cost_to_go: a shared :class:`CostToGo` (one is built if omitted).
         all_goals: precompute the padded field of every free cell at once (training: about
             ``n_free * (H+2R) * (W+2R) * 4`` bytes); otherwise fields are padded on first use.
+        normalisation: ``"window"`` or ``"centre"`` (see the module docstring).
 
     Attributes:
         blocked_padded: ``bool [H+2R, W+2R]``, the map with an ``R``-cell blocked border.
     """
 
     def __init__(self, grid: GridMap, obs_radius: int = 5, cost_to_go: CostToGo | None = None,
-                 all_goals: bool = False):
+                 all_goals: bool = False, normalisation: str = DEFAULT_NORMALISATION):
         if obs_radius < 1:
             raise ValueError(f"obs_radius must be >= 1, got {obs_radius}")
+        if normalisation not in NORMALISATIONS:
+            raise ValueError(f"normalisation must be one of {NORMALISATIONS}, got {normalisation!r}")
+        self.normalisation = normalisation
         self.grid = grid
         self.radius = int(obs_radius)
         self.m = 2 * self.radius + 1
@@ -219,14 +235,18 @@ def features_batch(ctx: FeatureContext, centres: np.ndarray, goals: np.ndarray, 
     slots = ctx.slots(goals)
     d = ctx._bank[slots[:, None, None], ri, ci]  # int32 [B, m, m]
     valid = d < UNREACHABLE
-    big = np.int32(UNREACHABLE)
-    d_min = np.where(valid, d, big).min(axis=(1, 2))
-    d_max = np.where(valid, d, -1).max(axis=(1, 2))
-    span = (d_max - d_min).astype(np.float32)
-    span[span <= 0] = 1.0
-    cost = (d_max[:, None, None] - d).astype(np.float32) / span[:, None, None]
-    np.copyto(cost, np.float32(BLOCKED_VALUE), where=~valid)
     d_now = d[:, r, r]
+    if ctx.normalisation == "window":
+        big = np.int32(UNREACHABLE)
+        d_min = np.where(valid, d, big).min(axis=(1, 2))
+        d_max = np.where(valid, d, -1).max(axis=(1, 2))
+        span = (d_max - d_min).astype(np.float32)
+        span[span <= 0] = 1.0
+        cost = (d_max[:, None, None] - d).astype(np.float32) / span[:, None, None]
+    else:
+        diff = (d_now[:, None, None] - np.minimum(d, 1 << 16)).astype(np.float32)
+        cost = np.clip(0.5 + diff / np.float32(4 * r), 0.0, 1.0)
+    np.copyto(cost, np.float32(BLOCKED_VALUE), where=~valid)
     cost[:, r, r] = progress_signal(d_now, d_best)
     out[:, 1] = cost
     return out

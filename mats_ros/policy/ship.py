@@ -11,7 +11,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from .evaluator import export_onnx, load_params, save_npz
+from .evaluator import export_onnx, load_normalisation, load_params, save_npz
 
 
 def ship(pt_path: str | Path, out_dir: str | Path, name: str = "costtracer") -> list[Path]:
@@ -24,7 +24,7 @@ def ship(pt_path: str | Path, out_dir: str | Path, name: str = "costtracer") -> 
     if Path(pt_path).resolve() != pt_out.resolve():
         shutil.copyfile(pt_path, pt_out)
     written.append(pt_out)
-    save_npz(out_dir / f"{name}.npz", params, config)
+    save_npz(out_dir / f"{name}.npz", params, config, load_normalisation(pt_path))
     written.append(out_dir / f"{name}.npz")
     try:
         import onnx  # noqa: F401

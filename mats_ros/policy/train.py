@@ -186,14 +186,15 @@ class Trainer:
         torch.set_rng_state(blob["torch_rng"])
 
     def save_checkpoint(self) -> None:
-        extra = {"optimizer": self.opt.state_dict(), "steps": self.steps, "updates": self.updates,
+        meta = {"steps": self.steps, "seed": self.config.seed, "normalisation": self.config.env.normalisation}
+        extra = {**meta, "optimizer": self.opt.state_dict(), "updates": self.updates,
                  "wall": self.wall, "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
                  "train_config": self.config.to_dict()}
         save_weights(self.net, self.out / "checkpoint.pt", extra)
-        save_weights(self.net, self.out / "weights.pt", {"steps": self.steps, "seed": self.config.seed})
+        save_weights(self.net, self.out / "weights.pt", meta)
         snapshots = self.out / "snapshots"
         snapshots.mkdir(exist_ok=True)
-        save_weights(self.net, snapshots / f"weights_{self.steps:010d}.pt", {"steps": self.steps, "seed": self.config.seed})
+        save_weights(self.net, snapshots / f"weights_{self.steps:010d}.pt", meta)
 
     # ------------------------------------------------------------------ loop
 
@@ -303,7 +304,8 @@ class Trainer:
                 n_new = len(batch["acts"])
                 self.steps += n_new
                 if imitation and self.steps >= cfg.bc_steps:
-                    save_weights(self.net, self.out / "weights_bc_end.pt", {"steps": self.steps, "seed": cfg.seed})
+                    save_weights(self.net, self.out / "weights_bc_end.pt",
+                                 {"steps": self.steps, "seed": cfg.seed, "normalisation": cfg.env.normalisation})
                 self.updates += 1
                 dt = time.perf_counter() - t0
                 self.wall = wall0 + (time.perf_counter() - session0)

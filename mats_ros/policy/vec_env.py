@@ -20,7 +20,7 @@ import numpy as np
 from ..core.distances import CostToGo
 from ..core.instances import InstanceError, make_instance
 from ..core.world import LifelongWorld
-from .features import FeatureContext, features_batch
+from .features import DEFAULT_NORMALISATION, NORMALISATIONS, FeatureContext, features_batch
 from .training_maps import FAMILIES, sample_map
 
 
@@ -36,6 +36,7 @@ class EnvConfig:
         families: map families to draw from (see :mod:`.training_maps`), uniformly.
         robot_density: range of the fraction of free cells holding a robot.
         obs_radius: ``R`` of the features (window ``2R+1``).
+        normalisation: the cost channel's normalisation (:data:`.features.NORMALISATIONS`).
     """
 
     num_envs: int = 16
@@ -45,8 +46,11 @@ class EnvConfig:
     families: tuple[str, ...] = FAMILIES
     robot_density: tuple[float, float] = (0.05, 0.12)
     obs_radius: int = 5
+    normalisation: str = DEFAULT_NORMALISATION
 
     def __post_init__(self) -> None:
+        if self.normalisation not in NORMALISATIONS:
+            raise ValueError(f"EnvConfig.normalisation must be one of {NORMALISATIONS}, got {self.normalisation!r}")
         for name in ("num_envs", "agents", "episode_length", "obs_radius"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
@@ -100,7 +104,8 @@ class VecEnv:
             except InstanceError:
                 continue
             world = LifelongWorld(inst, cfg.episode_length, cfg.obs_radius, ctg)
-            return EnvSlot(world, FeatureContext(grid, cfg.obs_radius, ctg, all_goals=True))
+            return EnvSlot(world, FeatureContext(grid, cfg.obs_radius, ctg, all_goals=True,
+                                                  normalisation=cfg.normalisation))
 
     def features(self, out: np.ndarray | None = None) -> np.ndarray:
         """``float32 [E*N, 2, m, m]`` features of every robot (environment-major rows)."""
