@@ -1,9 +1,10 @@
 """Decision cost of MATS-LP: CPU ms per robot-step at 250 expansions, next to CostTracer alone.
 
-For each instance: the world is advanced ``--warmup`` steps with the greedy planner (a typical
-mid-episode state), then ``--steps`` steps are decided by mats-lp (``act_batch``, the lockstep
-path the runner uses; ``--single`` adds the one-robot-at-a-time ``act`` path) and by cost-tracer,
-from the same states. Printed: the median over steps of CPU ms per robot-step, and the split of
+For each instance: the world is advanced ``--warmup`` steps with mats-lp at 25 expansions (a
+typical mid-episode state of a searching fleet; greedy warm-ups pile robots into jams), then
+``--steps`` steps are decided by mats-lp (``act_batch``, the lockstep path the runner uses;
+``--single`` adds the one-robot-at-a-time ``act`` path and checks both decide alike) and by
+cost-tracer, from the same states. Printed: the median over steps of CPU ms per robot-step, and the split of
 mats-lp's time into network (evaluator), features, IMDP simulation and tree bookkeeping (the
 rest), measured with timers around those calls. Also: evaluations and cache hits per decision.
 
@@ -74,9 +75,10 @@ def bench_instance(name: str, n: int, args) -> dict:
     grid = load_map(name)
     ctg = CostToGo(grid)
     world = LifelongWorld(make_instance(grid, n, args.seed), args.warmup + args.steps + 1, 5, ctg)
-    greedy = [make_planner("greedy", grid, i, {}, planner_rng(args.seed, i), ctg) for i in range(n)]
+    warm = [make_planner("mats-lp", grid, i, {"expansions": 25, "cache": "decision"}, planner_rng(args.seed, i),
+                         CostToGo(grid)) for i in range(n)]
     for _ in range(args.warmup):
-        world.step(np.asarray(act_all(greedy, world.observe())))
+        world.step(np.asarray(act_all(warm, world.observe())))
     cfg = {"expansions": args.expansions}
     mats = [make_planner("mats-lp", grid, i, cfg, planner_rng(args.seed, i), ctg) for i in range(n)]
     tracer = [make_planner("cost-tracer", grid, i, {}, planner_rng(args.seed, i), ctg) for i in range(n)]
@@ -133,13 +135,13 @@ def bench_instance(name: str, n: int, args) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=8, help="measured steps per instance")
-    ap.add_argument("--warmup", type=int, default=32, help="greedy steps before measuring")
+    ap.add_argument("--warmup", type=int, default=32, help="mats-lp@25-expansion steps before measuring")
     ap.add_argument("--expansions", type=int, default=250)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--single", action="store_true", help="also time act() one robot at a time (and check equality)")
     args = ap.parse_args()
     print(f"mats-lp {args.expansions} expansions, median CPU ms per robot-step over {args.steps} steps "
-          f"(after {args.warmup} greedy steps), one process")
+          f"(after {args.warmup} warm-up steps), one process")
     head = (f"{'instance':18s} {'mats-lp':>8s} {'single':>8s} {'c-tracer':>8s}  "
             f"{'net%':>5s} {'feat%':>5s} {'sim%':>5s} {'tree%':>5s}  {'evals':>6s} {'hits':>6s} {'imdp n':>6s}")
     print(head)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mats_ros.core.actions import DOWN, LEFT, RIGHT, UP, WAIT, MOVES
+from mats_ros.core.actions import LEFT, MOVES, RIGHT, UP, WAIT
 from mats_ros.core.distances import CostToGo
 from mats_ros.core.maps import load_map, parse_pogema_text
 from mats_ros.core.observation import Observation

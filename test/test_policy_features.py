@@ -38,6 +38,40 @@ def test_hand_worked_scene_radius_1():
     np.testing.assert_allclose(f[1, 1], [[-1, -1, -1], [-1, -1 / 64, -1], [1, 0.5, -1]], atol=1e-6)
 
 
+def test_hand_worked_scene_centre_normalisation():
+    ctx = FeatureContext(GridMap("scene", SCENE), obs_radius=1, normalisation="centre")
+    # clip(0.5 + (d_centre - d) / (4R), 0, 1) with 4R = 4.
+    # A (d_centre 3):  5 4 #  ->  0    1/4  -1      B (d_centre 5):  off off off -> -1 -1  -1
+    #                  4 3 2      1/4  c    3/4                      #   5   off    -1  c  -1
+    #                  # 4 3      -1   1/4  1/2                      3   4   off     1 3/4 -1
+    occ = ctx.occupancy(np.array([[1, 1], [2, 2], [0, 3]]))
+    f = features_batch(ctx, np.array([[1, 1], [0, 3]]), np.array([[0, 3], [0, 0]]), np.array([2, 5]), occ)
+    np.testing.assert_allclose(f[0, 1], [[0, 0.25, -1], [0.25, -2 / 64, 0.75], [-1, 0.25, 0.5]], atol=1e-6)
+    np.testing.assert_allclose(f[1, 1], [[-1, -1, -1], [-1, -1 / 64, -1], [1, 0.75, -1]], atol=1e-6)
+    np.testing.assert_array_equal(f[0, 0], [[0, 0, 0], [0, 1, 0], [0, 0, 1]])
+
+
+def test_centre_normalisation_saturates_far_cells():
+    # 1-wide serpentine, goal at (2,0):      distances:
+    #   . . . . .                           10  9  8  7  6
+    #   # # # # .                            #  #  #  #  5
+    #   G . . . .                            0  1  2  3  4
+    grid = GridMap("serpentine", np.array([[0, 0, 0, 0, 0], [1, 1, 1, 1, 0], [0, 0, 0, 0, 0]], dtype=bool))
+    robot, goal = np.array([[0, 2]]), np.array([[2, 0]])
+    centre = FeatureContext(grid, obs_radius=2, normalisation="centre")
+    f = features_batch(centre, robot, goal, np.array([8]), centre.occupancy(robot))[0, 1]
+    # R = 2: 0.5 + (8 - d) / 8, clipped; the bottom row (just behind the wall) saturates at 1
+    np.testing.assert_allclose(f[2], [0.25, 0.375, -1 / 64, 0.625, 0.75], atol=1e-6)
+    np.testing.assert_allclose(f[3], [-1, -1, -1, -1, 0.875], atol=1e-6)
+    np.testing.assert_allclose(f[4], [1, 1, 1, 1, 1], atol=1e-6)
+    assert (f[:2] == -1).all()
+    # the window normalisation spreads the same cells over d_min = 0 .. d_max = 10
+    window = FeatureContext(grid, obs_radius=2, normalisation="window")
+    g = features_batch(window, robot, goal, np.array([8]), window.occupancy(robot))[0, 1]
+    np.testing.assert_allclose(g[2], [0.0, 0.1, -1 / 64, 0.3, 0.4], atol=1e-6)
+    np.testing.assert_allclose(g[4], [1.0, 0.9, 0.8, 0.7, 0.6], atol=1e-6)
+
+
 def test_same_scene_from_observations():
     grid = GridMap("scene", SCENE)
     ctx = FeatureContext(grid, obs_radius=1)

@@ -36,7 +36,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from ..core.actions import MOVES, NUM_ACTIONS
+from ..core.actions import NUM_ACTIONS
 from ..core.distances import UNREACHABLE, CostToGo
 from ..core.grid import Cell, GridMap
 from ..core.observation import Observation

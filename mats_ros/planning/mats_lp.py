@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import fields, replace
-from typing import Any, Optional, Sequence, Union, get_args, get_origin
+from typing import Any, Optional, Sequence, Union
 
 import numpy as np
 
