@@ -18,8 +18,8 @@ from mats_ros.policy.features import (FeatureContext, features_batch, features_f
 SCENE = np.array([[0, 0, 1, 0], [0, 0, 0, 0], [1, 0, 0, 0]], dtype=bool)
 
 
-def test_hand_worked_scene_radius_1():
-    ctx = FeatureContext(GridMap("scene", SCENE), obs_radius=1)
+def test_hand_worked_scene_window_normalisation():
+    ctx = FeatureContext(GridMap("scene", SCENE), obs_radius=1, normalisation="window")
     # Robot A at (1,1), goal (0,3), best distance so far 2. BFS distances to (0,3) in A's window:
     #   5 4 #        -> d_min 2, d_max 5, span 3:   0   1/3  -1
     #   4 3 2                                       1/3  c    1      c = -(3 - 2 + 1)/64
@@ -74,7 +74,7 @@ def test_centre_normalisation_saturates_far_cells():
 
 def test_same_scene_from_observations():
     grid = GridMap("scene", SCENE)
-    ctx = FeatureContext(grid, obs_radius=1)
+    ctx = FeatureContext(grid, obs_radius=1, normalisation="window")
     a = Observation(0, 0, (1, 1), (0, 3), 0, (((2, 2), (0, 0)),), obs_radius=1)
     f = features_from_observation(ctx, a, 2)
     np.testing.assert_allclose(f[1], [[0, 1 / 3, -1], [1 / 3, -2 / 64, 1], [-1, 1 / 3, 2 / 3]], atol=1e-6)

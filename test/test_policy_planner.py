@@ -46,8 +46,10 @@ def test_d_best_is_kept_per_goal():
 
 def test_bad_config_names_the_key():
     grid = load_map("random-8-0-0")
+    with pytest.raises(ValueError, match="unknown config key.*beta"):
+        make_planner("cost-tracer", grid, 0, {"beta": 1.0})
     with pytest.raises(ValueError, match="temperature"):
-        make_planner("cost-tracer", grid, 0, {"temperature": 1.0})
+        make_planner("cost-tracer", grid, 0, {"temperature": 0})
     with pytest.raises(ValueError, match="sample"):
         make_planner("cost-tracer", grid, 0, {"sample": "yes"})
     with pytest.raises(FileNotFoundError):

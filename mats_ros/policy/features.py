@@ -48,7 +48,7 @@ PROGRESS_SCALE = 64.0
 BLOCKED_VALUE = -1.0
 #: Cost-channel normalisations (see the module docstring).
 NORMALISATIONS = ("window", "centre")
-DEFAULT_NORMALISATION = "window"
+DEFAULT_NORMALISATION = "centre"
 
 
 def progress_signal(d_now, d_best) -> np.ndarray:
