@@ -180,7 +180,8 @@ class LineReader:
 class WorldWatch:
     """The world's per-step metrics lines, as they come."""
 
-    def __init__(self, proc):
+    def __init__(self, proc, log: Path | None = None):
+        self.proc, self.log = proc, log
         self.reader = LineReader(proc.stdout)
         self.metrics: list[dict] = []
         self.final = None
@@ -190,7 +191,10 @@ class WorldWatch:
         while not cond():
             m = self.reader.next_json(max(0.01, end - time.monotonic()))
             if m is None:
-                raise AssertionError("the world's output ended early")
+                tail = self.log.read_text()[-3000:] if self.log is not None and self.log.exists() else ""
+                raise AssertionError(f"the world's output ended early (exit code {self.proc.poll()}); "
+                                     f"last steps seen {[x['step'] for x in self.metrics[-3:]]}, "
+                                     f"final {self.final is not None}; world log tail:\n{tail}")
             if m.get("final"):
                 self.final = m
             else:
@@ -270,7 +274,7 @@ def test_world_keeps_stepping_when_a_planner_process_is_killed_and_replaced(flee
     run.start_planners(0, 3)
     victim = run.start_planners(4, 7)
     world = run.start_world()
-    watch = WorldWatch(world)
+    watch = WorldWatch(world, run.workdir / "world.log")
     watch.until(lambda: watch.step >= 8, timeout=60)
     victim.kill()  # SIGKILL: no goodbye to DDS
     victim.wait(timeout=10)
