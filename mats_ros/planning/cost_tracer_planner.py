@@ -7,7 +7,7 @@ generator (default; one ``rng.random()`` per step) or its argmax (``sample: fals
 
 Sampling is the default because it is what works: the policy's argmax is deterministic given the
 window, so two robots that block each other see the same features every step and stay blocked;
-measured on random-24-15 with 32 robots (5 seeds), argmax 0.15 goals/step, sampled 1.14 (see
+measured on random-24-20 with 32 robots (5 seeds), argmax 0.82 goals/step, sampled 1.75 (see
 ``mats_ros/policy/weights/CARD.md``).
 
 Config keys: ``sample`` (bool, default true), ``temperature`` (sampling from ``p^(1/T)``,
