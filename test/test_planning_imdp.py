@@ -79,11 +79,12 @@ def test_planner_memory_d_best_gives_no_reward_for_a_cell_already_beaten():
     assert r == 0.0
 
 
-def test_situation_features_equal_the_policys_features_of_the_observation():
+@pytest.mark.parametrize("normalisation", ["window", "centre"])
+def test_situation_features_equal_the_policys_features_of_the_observation(normalisation):
     grid = load_map("random-16-20-3")
     ctg = CostToGo(grid)
     ctx = MapContext(grid, ctg, 5)
-    fctx = FeatureContext(grid, 5, ctg)
+    fctx = FeatureContext(grid, 5, ctg, normalisation=normalisation)
     rng = np.random.default_rng(1)
     free = np.argwhere(grid.free)
     cells = free[rng.choice(len(free), 6, replace=False)]
@@ -97,7 +98,7 @@ def test_situation_features_equal_the_policys_features_of_the_observation():
     keys = model.situation_keys(model.root, [0])
     theirs = features_from_observation(fctx, obs, d_now - 3)
     np.testing.assert_array_equal(situation_features(fctx, model.situations_of(model.root, [(0, keys[0])]))[0], theirs)
-    np.testing.assert_array_equal(ctx.features(keys)[0], theirs)
+    np.testing.assert_array_equal(ctx.features(keys, normalisation)[0], theirs)
 
 
 @pytest.mark.parametrize("normalisation", ["window", "centre"])
