@@ -17,11 +17,12 @@ shipped ``mats_ros/policy/weights/costtracer.*``), ``runtime`` (``auto``/``onnx`
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from ..core.config import config_from_dict
 from ..core.distances import CostToGo
 from ..core.grid import GridMap
 from ..core.observation import Observation
@@ -51,11 +52,7 @@ class CostTracerConfig:
 
     @classmethod
     def from_dict(cls, config: dict[str, Any]) -> "CostTracerConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(config) - known)
-        if unknown:
-            raise ValueError(f"cost-tracer: unknown config key(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-        return cls(**config)
+        return config_from_dict(cls, config, "cost-tracer")
 
 
 _EVALUATORS: dict[tuple[Optional[str], str], Evaluator] = {}

@@ -41,12 +41,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Callable, Generator, Optional, Sequence
 
 import numpy as np
 
 from ..core.actions import NUM_ACTIONS
+from ..core.config import config_from_dict
 from .imdp import ON_GOAL_CHOICES, Imdp, ImdpState
 
 VALUE_COMBINE_CHOICES = ("mean", "sum")
@@ -131,11 +132,7 @@ class MatsLpConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "MatsLpConfig":
         """Build from a plain dict (CLI/ROS parameters); unknown keys raise ValueError naming them."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"unknown MatsLpConfig field(s) {unknown}; known: {sorted(known)}")
-        return cls(**d)
+        return config_from_dict(cls, d, "mats-lp")
 
 
 @dataclass(frozen=True)
