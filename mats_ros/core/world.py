@@ -8,7 +8,8 @@ import numpy as np
 
 from .actions import MOVES, NUM_ACTIONS
 from .distances import CostToGo
-from .instances import Instance
+from .grid import GridMap
+from .instances import Instance, make_instance
 from .observation import Observation, observe_all
 from .rules import padded_obstacles, resolve_moves
 
@@ -48,6 +49,15 @@ class LifelongWorld:
         self._goals = instance.first_goals.astype(np.int64).copy()
         self._reached = np.zeros(instance.num_agents, dtype=np.int64)
         self.t = 0
+
+    @classmethod
+    def for_map(cls, grid: GridMap, num_agents: int, seed: int, episode_length: int = 512, obs_radius: int = 5,
+                cost_to_go: CostToGo | None = None) -> "LifelongWorld":
+        """The world of POGEMA's instance ``(grid, num_agents, seed)``; one cost-to-go cache serves
+        both the instance draw and the world."""
+        ctg = cost_to_go or CostToGo(grid)
+        instance = make_instance(grid, num_agents, seed, obs_radius=obs_radius, cost_to_go=ctg)
+        return cls(instance, episode_length, obs_radius, ctg)
 
     @property
     def num_agents(self) -> int:

@@ -10,7 +10,6 @@ import numpy as np
 
 from ..core.distances import CostToGo
 from ..core.grid import GridMap
-from ..core.instances import make_instance
 from ..core.world import LifelongWorld
 from ..planning.protocol import act_all
 from ..planning.registry import make_planner
@@ -54,7 +53,7 @@ def run_episode(grid: GridMap, agents: int, seed: int, planner: str, steps: int 
     step, in milliseconds.
     """
     ctg = CostToGo(grid)
-    world = LifelongWorld(make_instance(grid, agents, seed, obs_radius=obs_radius), steps, obs_radius, ctg)
+    world = LifelongWorld.for_map(grid, agents, seed, steps, obs_radius, ctg)
     planners = [make_planner(planner, grid, i, planner_config, planner_rng(seed, i), cost_to_go=ctg)
                 for i in range(agents)]
     trajectory = [world.positions.copy()] if record else None

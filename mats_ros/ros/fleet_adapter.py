@@ -16,7 +16,6 @@ import numpy as np
 
 from ..core.distances import CostToGo
 from ..core.grid import GridMap
-from ..core.instances import make_instance
 from ..core.world import LifelongWorld
 
 
@@ -67,9 +66,7 @@ class SimulatedFleet:
     def __init__(self, grid: GridMap, robots: int, seed: int, steps: int, obs_radius: int = 5,
                  cost_to_go: CostToGo | None = None):
         self.grid = grid
-        ctg = cost_to_go or CostToGo(grid)
-        self.world = LifelongWorld(make_instance(grid, robots, seed, obs_radius=obs_radius, cost_to_go=ctg),
-                                   steps, obs_radius, ctg)
+        self.world = LifelongWorld.for_map(grid, robots, seed, steps, obs_radius, cost_to_go)
 
     @property
     def num_robots(self) -> int:
