@@ -94,6 +94,32 @@ def test_mazes_are_connected_with_corridors_of_the_given_width(size, width):
     assert not np.array_equal(maze_map(size, width, 7).obstacles, maze_map(size, width, 8).obstacles)
 
 
+def _room_graph_cycles(grid, width):
+    """Independent cycles of the room graph of a maze: edges - rooms + 1 (0 for a tree)."""
+    step = width + 1
+    k = (grid.shape[0] - 1) // step
+    free = grid.free
+    edges = sum(bool(free[1 + (r + 1) * step - 1, 1 + c * step]) for r in range(k - 1) for c in range(k))
+    edges += sum(bool(free[1 + r * step, 1 + (c + 1) * step - 1]) for r in range(k) for c in range(k - 1))
+    return edges - k * k + 1
+
+
+@pytest.mark.parametrize("width", [1, 2])
+def test_perfect_mazes_are_trees_and_loops_add_cycles_to_the_same_maze(width):
+    perfect = maze_map(25, width, seed=3)
+    looped = load_map(f"maze-25-{width}-3-loops20")
+    assert looped.name == f"maze-25-{width}-3-loops20"
+    assert _room_graph_cycles(perfect, width) == 0
+    k = 24 // (width + 1)
+    inner_walls_left = 2 * k * (k - 1) - (k * k - 1)
+    # about 20 % of the walls left standing are opened (binomial; this seed is well inside)
+    assert 0.1 * inner_walls_left <= _room_graph_cycles(looped, width) <= 0.3 * inner_walls_left
+    assert np.all(looped.free[perfect.free])           # only walls are removed
+    np.testing.assert_array_equal(maze_map(25, width, 3, loops=0.0).obstacles, perfect.obstacles)
+    with pytest.raises(ValueError, match="loops"):
+        maze_map(25, width, 3, loops=1.5)
+
+
 def test_warehouse_layout_matches_the_paper():
     grid = warehouse_map()
     assert grid.shape == (33, 46)

@@ -149,13 +149,19 @@ def random_map(size: int, density: float, seed: int) -> GridMap:
     return GridMap(f"random-{size}-{round(density * 100)}-{seed}", obstacles)
 
 
-def maze_map(size: int, corridor_width: int, seed: int) -> GridMap:
-    """A ``size x size`` perfect maze (depth-first carving) with corridors ``corridor_width`` wide.
+def maze_map(size: int, corridor_width: int, seed: int, loops: float = 0.0) -> GridMap:
+    """A ``size x size`` maze (depth-first carving) with corridors ``corridor_width`` wide.
 
     The lattice has ``k = (size - 1) // (corridor_width + 1)`` rooms a side, walls one cell thick;
     rows/columns left over at the bottom/right are walls. Every free cell is connected.
+    ``loops = 0`` gives a perfect maze (a tree: one route between any two cells). ``loops = f``
+    then opens each wall still standing between two neighbouring rooms with probability ``f``,
+    drawn after the carving, so the perfect maze of the same seed is a subgraph; this gives the
+    cycles that the PRIMAL2 mazes of the paper have.
     """
     _check_range("corridor_width", corridor_width, 1, 64)
+    if not 0.0 <= loops <= 1.0:
+        raise ValueError(f"maze loops must be a fraction in [0, 1], got {loops!r}")
     step = corridor_width + 1
     k = (size - 1) // step
     if k < 2:
@@ -189,7 +195,16 @@ def maze_map(size: int, corridor_width: int, seed: int) -> GridMap:
             wall_col = 1 + max(c, nc) * step - 1
             obstacles[rs, wall_col] = False
         stack.append((nr, nc))
-    return GridMap(f"maze-{size}-{corridor_width}-{seed}", obstacles)
+    if loops > 0.0:
+        for r in range(k):
+            for c in range(k):
+                rs, cs = room(r, c)
+                if r + 1 < k and rng.random() < loops:
+                    obstacles[1 + (r + 1) * step - 1, cs] = False
+                if c + 1 < k and rng.random() < loops:
+                    obstacles[rs, 1 + (c + 1) * step - 1] = False
+    suffix = f"-loops{round(loops * 100):d}" if loops > 0.0 else ""
+    return GridMap(f"maze-{size}-{corridor_width}-{seed}{suffix}", obstacles)
 
 
 WAREHOUSE_SHELF_COLUMNS = ((7, 16), (18, 27), (29, 38))
@@ -232,11 +247,13 @@ MAP_FAMILIES = {
     "warehouse": "the paper's 33x46 RHCR warehouse: 192 start cells at the ends, 480 goal cells beside the shelves",
     "random-<size>-<density%>-<seed>": "random obstacles, POGEMA's draw (e.g. random-24-20-0)",
     "maze-<size>-<corridor width>-<seed>": "a perfect maze with corridors of the given width (e.g. maze-25-1-0)",
+    "maze-<size>-<corridor width>-<seed>-loops<pct>": "the same maze with pct % of its remaining inner walls opened "
+                                                      "(cycles, e.g. maze-25-1-0-loops20)",
     "<path>.map | <path>": "a MovingAI .map file or a POGEMA text map file",
 }
 
 _RANDOM = re.compile(r"^random-(\d+)-(\d+(?:\.\d+)?)-(\d+)$")
-_MAZE = re.compile(r"^maze-(\d+)-(\d+)-(\d+)$")
+_MAZE = re.compile(r"^maze-(\d+)-(\d+)-(\d+)(?:-loops(\d+))?$")
 
 
 def load_map(name_or_path: Union[str, Path]) -> GridMap:
@@ -249,7 +266,7 @@ def load_map(name_or_path: Union[str, Path]) -> GridMap:
         return random_map(int(m[1]), float(m[2]) / 100.0, int(m[3]))
     m = _MAZE.match(name)
     if m:
-        return maze_map(int(m[1]), int(m[2]), int(m[3]))
+        return maze_map(int(m[1]), int(m[2]), int(m[3]), int(m[4] or 0) / 100.0)
     path = Path(name)
     if path.exists():
         return load_map_file(path)

@@ -5,7 +5,9 @@ Families (``FAMILIES``; 512 steps each, as in the paper):
 - ``random``: 20x20 random maps at 0, 10, 20, 30 % obstacles, 10 maps per density (40 maps, as
   in the paper) x 5 instances, 32 and 64 robots.
 - ``mazes``: 10x10, 20x20 and 30x30 mazes (one-cell corridors; the project's generator, not
-  PRIMAL2's), 50 maps per size x 1 instance, 8/16/32/64 robots (where they fit).
+  PRIMAL2's, with 20 % of the inner walls reopened, ``maze-S-1-M-loops20``, because PRIMAL2's
+  mazes have cycles and a perfect maze is a tree), 50 maps per size x 1 instance, 8/16/32/64
+  robots (where they fit).
 - ``warehouse``: the 33x46 RHCR warehouse, 10 instances, 32, 64, 96, 128, 160, 192 robots.
 - ``ablation``: the warehouse again, CostTracer vs MATS-LP and its ablations (random policy,
   no proximal planning, 125 and 500 expansions).
@@ -109,7 +111,7 @@ def episodes(family: str, planners: Sequence[str], quick: bool = False) -> list[
             for m in maps:
                 for n in _maze_agents(size, counts):
                     for p in planners:
-                        out.append(Episode(family, f"maze {size}x{size}", f"maze-{size}-1-{m}", n, m, p, steps))
+                        out.append(Episode(family, f"maze {size}x{size}", f"maze-{size}-1-{m}-loops20", n, m, p, steps))
     elif family in ("warehouse", "ablation"):
         if family == "warehouse":
             agents = (32, 64) if quick else (32, 64, 96, 128, 160, 192)
