@@ -129,6 +129,7 @@ class PlannerNode(Node):
         try:
             grid, ctg = self.shared.get(map_codec.from_msg(msg))
         except ValueError as exc:
+            self.rejected += 1
             self.get_logger().error(f"rejected /map: {exc}")
             return
         if self.grid is not None and grid is self.grid:
