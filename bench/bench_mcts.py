@@ -9,6 +9,7 @@ mats-lp's time into network (evaluator), features, IMDP simulation and tree book
 rest), measured with timers around those calls. Also: evaluations and cache hits per decision.
 
     nice -n 10 /work/venv/bin/python bench/bench_mcts.py [--steps 8] [--warmup 32] [--single]
+        [--instances warehouse:128,maze-25-1-0:32]
 """
 
 from __future__ import annotations
@@ -28,7 +29,19 @@ from mats_ros.planning import imdp as imdp_mod
 from mats_ros.planning.protocol import act_all
 from mats_ros.planning.registry import make_planner
 
-INSTANCES = (("random-24-20-0", 32), ("maze-25-2-0", 32), ("maze-25-1-0", 32), ("warehouse", 64))
+INSTANCES = (("random-24-20-0", 32), ("maze-25-2-0-loops20", 32), ("maze-25-1-0-loops20", 32), ("warehouse", 64),
+             ("warehouse", 128))
+
+
+def parse_instances(spec: str) -> list[tuple[str, int]]:
+    """``"warehouse:128,maze-25-1-0:32"`` -> ``[("warehouse", 128), ("maze-25-1-0", 32)]``."""
+    out = []
+    for part in spec.split(","):
+        name, _, n = part.strip().rpartition(":")
+        if not name or not n.isdigit():
+            raise SystemExit(f"--instances: bad entry {part!r} (expected MAP:ROBOTS)")
+        out.append((name, int(n)))
+    return out
 
 
 class Timers:
@@ -139,13 +152,15 @@ def main() -> None:
     ap.add_argument("--expansions", type=int, default=250)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--single", action="store_true", help="also time act() one robot at a time (and check equality)")
+    ap.add_argument("--instances", type=parse_instances, default=list(INSTANCES),
+                    help="MAP:ROBOTS,... (default: " + ",".join(f"{m}:{n}" for m, n in INSTANCES) + ")")
     args = ap.parse_args()
     print(f"mats-lp {args.expansions} expansions, median CPU ms per robot-step over {args.steps} steps "
           f"(after {args.warmup} warm-up steps), one process")
     head = (f"{'instance':18s} {'mats-lp':>8s} {'single':>8s} {'c-tracer':>8s}  "
             f"{'net%':>5s} {'feat%':>5s} {'sim%':>5s} {'tree%':>5s}  {'evals':>6s} {'hits':>6s} {'imdp n':>6s}")
     print(head)
-    for name, n in INSTANCES:
+    for name, n in args.instances:
         r = bench_instance(name, n, args)
         s = r["split"]
         print(f"{r['instance']:18s} {r['mats_lp_ms']:8.2f} {r['single_ms']:8.2f} {r['cost_tracer_ms']:8.3f}  "
