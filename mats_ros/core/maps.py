@@ -172,6 +172,14 @@ def maze_map(size: int, corridor_width: int, seed: int, loops: float = 0.0) -> G
     def room(r: int, c: int) -> tuple[slice, slice]:
         return slice(1 + r * step, 1 + r * step + corridor_width), slice(1 + c * step, 1 + c * step + corridor_width)
 
+    def open_wall(r: int, c: int, nr: int, nc: int) -> None:
+        """Remove the wall between room (r, c) and its neighbour (nr, nc)."""
+        rs, cs = room(r, c)
+        if nr != r:
+            obstacles[max(r, nr) * step, cs] = False
+        else:
+            obstacles[rs, max(c, nc) * step] = False
+
     visited = np.zeros((k, k), dtype=bool)
     stack = [(int(rng.integers(k)), int(rng.integers(k)))]
     visited[stack[0]] = True
@@ -186,23 +194,15 @@ def maze_map(size: int, corridor_width: int, seed: int, loops: float = 0.0) -> G
         nr, nc = options[int(rng.integers(len(options)))]
         visited[nr, nc] = True
         obstacles[room(nr, nc)] = False
-        # open the wall between the two rooms
-        rs, cs = room(r, c)
-        if nr != r:
-            wall_row = 1 + max(r, nr) * step - 1
-            obstacles[wall_row, cs] = False
-        else:
-            wall_col = 1 + max(c, nc) * step - 1
-            obstacles[rs, wall_col] = False
+        open_wall(r, c, nr, nc)
         stack.append((nr, nc))
     if loops > 0.0:
         for r in range(k):
             for c in range(k):
-                rs, cs = room(r, c)
                 if r + 1 < k and rng.random() < loops:
-                    obstacles[1 + (r + 1) * step - 1, cs] = False
+                    open_wall(r, c, r + 1, c)
                 if c + 1 < k and rng.random() < loops:
-                    obstacles[rs, 1 + (c + 1) * step - 1] = False
+                    open_wall(r, c, r, c + 1)
     suffix = f"-loops{round(loops * 100):d}" if loops > 0.0 else ""
     return GridMap(f"maze-{size}-{corridor_width}-{seed}{suffix}", obstacles)
 
