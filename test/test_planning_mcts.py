@@ -170,3 +170,39 @@ def test_config_defaults_are_the_papers():
     c = MatsLpConfig()
     assert (c.expansions, c.planning_agents, c.c_puct, c.gamma, c.root_exploration) == (250, 3, 4.4, 0.96, 0.6)
     assert c.time_budget_ms is None and c.imdp_radius == 5 and c.obs_radius == 5
+
+
+def test_reusing_repeated_states_changes_no_decision_in_a_crowd():
+    # Eight robots packed in a warehouse aisle: many joint actions end in the same state (blocked
+    # moves are waits), which the search reuses; "off" recomputes everything and must agree.
+    grid = load_map("warehouse")
+    ctg = CostToGo(grid)
+    ctx, fctx = MapContext(grid, ctg, 5), FeatureContext(grid, 5, ctg)
+    free = [tuple(int(v) for v in c) for c in np.argwhere(grid.free)]
+    rng = np.random.default_rng(4)
+    me = free[len(free) // 2]
+    near = [c for c in free if c != me and abs(c[0] - me[0]) + abs(c[1] - me[1]) <= 3]
+    others = [(near[i], free[int(rng.integers(len(free)))]) for i in rng.choice(len(near), 7, replace=False)]
+    o = obs(0, me, free[int(rng.integers(len(free)))], others)
+    for evaluator in (ShortestPathEvaluator(), UniformEvaluator(0.1)):
+        reused = decide(ctx, fctx, o, evaluator, MatsLpConfig(expansions=200))
+        fresh = decide(ctx, fctx, o, evaluator, MatsLpConfig(expansions=200, cache="off"))
+        np.testing.assert_array_equal(reused.visit_counts, fresh.visit_counts)
+        np.testing.assert_array_equal(reused.q_values, fresh.q_values)
+        assert reused.action == fresh.action
+        assert reused.distinct_states < reused.expansions + 1 == fresh.distinct_states  # states did repeat
+
+
+def test_a_decision_leaves_the_garbage_collector_as_it_found_it():
+    import gc
+
+    grid, ctg, ctx, fctx = scene(CORRIDOR)
+    o = obs(0, (1, 3), (1, 5), [((1, 4), (1, 1))])
+    was = gc.isenabled()
+    try:
+        for state in (True, False):
+            (gc.enable if state else gc.disable)()
+            decide(ctx, fctx, o, UniformEvaluator(0.0), MatsLpConfig(expansions=20))
+            assert gc.isenabled() is state
+    finally:
+        (gc.enable if was else gc.disable)()

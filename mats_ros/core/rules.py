@@ -45,16 +45,13 @@ def resolve_moves(blocked_flat, width_padded: int, cells: list[int], actions: li
     n = len(cells)
     targets = [cells[i] + delta[acts[i]] for i in range(n)]
     claims: dict[int, list[int]] = {}
-    edges: dict[tuple[int, int], list[int]] = {}
+    for i in range(n):
+        claims.setdefault(targets[i], []).append(i)
+    at = {c: i for i, c in enumerate(cells)}
     for i in range(n):
         src, dst = cells[i], targets[i]
-        claims.setdefault(dst, []).append(i)
-        edges[src, dst] = [i]
-        if dst != src:
-            edges.setdefault((dst, src), []).append(i)
-    for i in range(n):
-        src, dst = cells[i], targets[i]
-        if len(edges[src, dst]) > 1:
+        j = at.get(dst) if dst != src else None
+        if j is not None and j > i and targets[j] == src:  # a swap: the lower index waits
             claims[dst].remove(i)
             claims.setdefault(src, []).append(i)
             acts[i] = 0

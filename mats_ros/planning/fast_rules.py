@@ -1,8 +1,10 @@
 """The world rules specialised for the handful of robots of an IMDP.
 
-Most simulated steps have no conflict at all. When every robot's target is free of obstacles,
-distinct from every other target and from every robot's current cell, POGEMA's resolution
-changes nothing, so the proposals are returned as they are; any other step goes through
+Most simulated steps have no conflict at all. When every robot's target is free of obstacles
+and distinct from every other robot's target (a robot that waits targets its own cell) and no
+two robots swap cells, POGEMA's resolution keeps every proposal (no cell is claimed twice, so
+nobody waits and no wait propagates), including follow-the-leader chains and rotations; those
+proposals are returned as they are. Any other step goes through
 :func:`mats_ros.core.rules.resolve_moves`, the single source of the rules. A test checks that
 both agree on random inputs.
 """
@@ -19,12 +21,18 @@ def resolve_few(blocked_flat, width_padded: int, cells: tuple[int, ...] | list[i
     ``blocked_flat`` may be any indexable of booleans (a list is fastest here).
     """
     delta = (0, -width_padded, width_padded, -1, 1)
-    occupied = set(cells)
-    seen = set()
-    for c, a in zip(cells, actions):
-        if a:
-            t = c + delta[a]
-            if blocked_flat[t] or t in occupied or t in seen:
-                return resolve_moves(blocked_flat, width_padded, list(cells), list(actions))
-            seen.add(t)
-    return list(actions)
+    targets = [c + delta[a] for c, a in zip(cells, actions)]
+    if len(set(targets)) == len(targets):
+        at = None
+        for c, t in zip(cells, targets):
+            if t != c:
+                if blocked_flat[t]:
+                    break
+                if at is None:
+                    at = {cell: j for j, cell in enumerate(cells)}
+                j = at.get(t)
+                if j is not None and targets[j] == c:
+                    break  # a swap
+        else:
+            return list(actions)
+    return resolve_moves(blocked_flat, width_padded, list(cells), list(actions))

@@ -83,8 +83,13 @@ class MapContext:
         #: flat-id differences of the cells inside a robot's window
         offsets = [dr * self.wp + dc for dr in range(-r, r + 1) for dc in range(-r, r + 1)]  # row-major
         self.window_offsets = frozenset(offsets)
+        self.window_cells: dict[int, frozenset] = {}  # cell -> flat ids of its window (see window_of)
         self._window_flat = np.array(offsets, dtype=np.int64)
         self._window_index = {o: i for i, o in enumerate(offsets)}
+        #: window column of a flat-id offset ``o`` at ``o + _offset_span`` (-1 outside the window)
+        self._offset_span = r * self.wp + r
+        self._column_of_offset = np.full(2 * self._offset_span + 1, -1, dtype=np.int64)
+        self._column_of_offset[np.array(offsets) + self._offset_span] = np.arange(len(offsets))
         self._slot: dict[int, int] = {}
         self._bank = np.empty((0, (h + 2 * r) * self.wp), dtype=np.int32)
         self._bank_used = 0
@@ -151,16 +156,21 @@ class MapContext:
         np.copyto(cost, np.float32(BLOCKED_VALUE), where=~valid)
         cost[:, centre] = progress_signal(d_now, d_best)
         out[:, 1] = cost
-        index = self._window_index
-        rows, cols = [], []
-        for i, k in enumerate(keys):
-            c = k[1]
-            for v in k[3]:
-                rows.append(i)
-                cols.append(index[v - c])
+        counts = [len(k[3]) for k in keys]
+        occupied = np.fromiter(itertools.chain.from_iterable(k[3] for k in keys), dtype=np.int64, count=sum(counts))
+        rows = np.repeat(np.arange(b), counts)
+        cols = self._column_of_offset[occupied - cells[rows] + self._offset_span]
         flat = out.reshape(b, 2 * m * m)  # channel 0 = the first m*m entries of a row
-        flat[np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64)] = 1.0
+        flat[rows, cols] = 1.0
         return out.reshape(b, 2, m, m)
+
+    def window_of(self, cell: int) -> frozenset:
+        """The flat ids of the cells in the window around ``cell`` (memoised in ``window_cells``)."""
+        win = self.window_cells.get(cell)
+        if win is None:
+            win = frozenset(cell + o for o in self.window_offsets)
+            self.window_cells[cell] = win
+        return win
 
     def allowed(self, cell: int) -> tuple[int, ...]:
         """Actions from flat cell ``cell`` that do not run into an obstacle (wait included)."""
@@ -290,11 +300,14 @@ class Imdp:
             present = [c for c, f in zip(cells, state.frozen) if not f]
         else:
             present = cells
-        window = self.ctx.window_offsets
+        windows = self.ctx.window_cells
         out = []
         for u in robots:
             cu = cells[u]
-            occ = tuple(sorted([cv for cv in present if cv - cu in window]))
+            win = windows.get(cu)
+            if win is None:
+                win = self.ctx.window_of(cu)
+            occ = tuple(sorted(win.intersection(present)))
             d_now = self.dist[u][cu]
             db = state.d_best[u]
             if db < d_now - 63:

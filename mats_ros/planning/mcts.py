@@ -30,7 +30,10 @@ Speed. All robots of a new node are evaluated in one call, and evaluations are c
 robot's local situation (what its features depend on: cell, goal, clipped ``d_best``, robots in
 its window), so a situation met again costs a dict lookup; the cache may live for one decision,
 one robot or a whole in-process fleet (``cache``), which changes no decision because the
-network is a function of the situation. Selection scores only the visited children plus the
+network is a function of the situation. A state met again in the same tree (in a crowd about
+half of the new nodes: blocked moves are waits, and waits commute) reuses its evaluation, its
+children's priors and its transitions; the nodes keep their own statistics, so the tree is the
+same tree. The cyclic garbage collector is paused during a decision. Selection scores only the visited children plus the
 best unvisited one (every unvisited child scores ``A * P``), so a node costs O(visited) Python
 operations. The search is a generator that yields the situation keys it needs evaluated and
 receives ``(probs, values)``; :func:`search` feeds it from one evaluator, :func:`run_lockstep`
@@ -39,8 +42,10 @@ feeds many trees with one features + network call per round.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Callable, Generator, Optional, Sequence
 
@@ -152,6 +157,8 @@ class SearchResult:
         evaluations: robot situations sent to the evaluator.
         cache_hits: robot situations answered from the cache.
         tree_depth: deepest node reached.
+        distinct_states: different IMDP states among the tree's nodes (fewer than the nodes
+            when states repeat and are reused; equal with ``cache="off"``).
         seconds_eval: wall seconds inside features + evaluator (as seen by this tree's driver).
         seconds_total: wall seconds of the whole search.
     """
@@ -167,6 +174,7 @@ class SearchResult:
     evaluations: int
     cache_hits: int
     tree_depth: int
+    distinct_states: int = 0
     seconds_eval: float = 0.0
     seconds_total: float = 0.0
 
@@ -182,7 +190,7 @@ SearchCoroutine = Generator[list, tuple, SearchResult]
 
 def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator,
                      root_state: ImdpState | None = None, cache: dict | None = None) -> SearchCoroutine:
-    """The search as a generator (see the module docstring). ``cache``: situation -> (probs, value)."""
+    """The search as a generator (see the module docstring). ``cache``: situation -> (probs float64 [5], value, argmax action)."""
     t_start = time.perf_counter()
     deadline = None if config.time_budget_ms is None else t_start + config.time_budget_ms / 1000.0
     state0 = model.root if root_state is None else root_state
@@ -199,12 +207,26 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
     arange_k = np.arange(k)[None, :]
     joint_table = model.ctx.joint_table
 
+    # Per distinct state (index = state id): a state met again anywhere in the tree (about half
+    # of the new nodes in a crowd: waits and blocked moves lead to the same place) reuses its
+    # evaluation, its children's priors and its transitions, which are functions of the state
+    # alone. The tree itself is not merged: every node keeps its own statistics.
+    reuse = config.cache != "off"
+    reuse_children = reuse and use_net  # random moves of the others are drawn per node
+    sid_of: dict[ImdpState, int] = {}
+    s_state: list[ImdpState] = []
+    s_rows: list[list] = []          # per robot: CostTracer probabilities, float64 [5]
+    s_best: list[list[int]] = []     # per robot: the CostTracer's argmax action
+    s_vals: list[list[float]] = []   # per robot
+    s_leaf: list[float] = []         # leaf value (network policy)
+    s_live: list[int] = []           # robots still in play
+    s_open: list = []                # (joint table, others' actions, prior, prior order) or None
+    transition: dict[tuple[int, int], tuple[int, float]] = {}  # (state id, child) -> (state id, reward)
+
     # Per node (index = node id). A node's children statistics are built the first time the
     # selection passes through it, so leaves cost only their evaluation. Statistics are plain
     # lists (cheaper than numpy for one element at a time).
-    states: list[ImdpState] = []
-    probs_l: list[np.ndarray] = []   # [n, 5] CostTracer probabilities per robot
-    values: list[list[float]] = []   # per robot
+    sid_n: list[int] = []            # state id
     depth_of: list[int] = []
     opened: list[bool] = []
     prox: list = []                  # int64 [nc, k] branching robots' actions
@@ -221,13 +243,13 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
     total: list[int] = []
 
     def evaluate(state: ImdpState):
-        """Per-robot probs ``[n, 5]`` and values of ``state`` (generator: may yield a batch)."""
+        """Per-robot ``(probs rows [5], values, argmax actions)`` of ``state`` (generator: may
+        yield a batch). A robot out of play gets a neutral row of ones (factor 1 in the joint
+        prior), value 0 (paid already) and action 0."""
         frozen = state.frozen
-        vals = [0.0] * n
-        probs = np.empty((n, NUM_ACTIONS))
         if not use_net:
-            probs[:] = 1.0
-            return probs, vals
+            return [_ONES] * n, [0.0] * n, [0] * n
+        rows, vals, best = [_ONES] * n, [0.0] * n, [0] * n
         live = [u for u in range(n) if not frozen[u]] if any(frozen) else range(n)
         keys = model.situation_keys(state, live)
         missing = []
@@ -236,66 +258,87 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
             if hit is None:
                 missing.append((u, key))
             else:
-                probs[u], vals[u] = hit
+                rows[u], vals[u], best[u] = hit
         counters[1] += len(live) - len(missing)
         if missing:
             p, v = yield [key for _, key in missing]
             counters[0] += len(missing)
             p = np.asarray(p, dtype=np.float64)
             v = np.asarray(v, dtype=np.float64).tolist()
+            top = p.argmax(axis=1).tolist()
             for i, (u, key) in enumerate(missing):
-                entry = (p[i], v[i])
+                entry = (p[i], v[i], top[i])
                 cache[key] = entry
-                probs[u], vals[u] = entry
-        for u in range(n):
-            if frozen[u]:  # out of play: a neutral factor 1 in the joint prior, value paid already
-                probs[u] = 1.0
-        return probs, vals
+                rows[u], vals[u], best[u] = entry
+        return rows, vals, best
 
-    def add_node(state: ImdpState, probs: np.ndarray, vals: list[float], depth: int) -> int:
-        states.append(state)
-        probs_l.append(probs)
-        values.append(vals)
+    def state_id(state: ImdpState):
+        """The id of ``state``, evaluating it if it is new (generator: may yield a batch)."""
+        sid = sid_of.get(state) if reuse else None
+        if sid is not None:
+            counters[1] += s_live[sid]
+            return sid
+        rows, vals, best = yield from evaluate(state)
+        sid = len(s_state)
+        if reuse:
+            sid_of[state] = sid
+        s_state.append(state)
+        s_rows.append(rows)
+        s_vals.append(vals)
+        s_best.append(best)
+        s_leaf.append(weight * sum(vals))
+        s_live.append(n - sum(state.frozen))
+        s_open.append(None)
+        return sid
+
+    def add_node(sid: int, depth: int) -> int:
+        sid_n.append(sid)
         depth_of.append(depth)
         opened.append(False)
         for col in (prox, distal, prior_l, visits, wsum, rew, qraw, visited, by_prior, next_new, child):
             col.append(None)
         total.append(0)
-        return len(states) - 1
+        return len(sid_n) - 1
 
-    def open_node(node: int) -> None:
-        state, probs = states[node], probs_l[node]
+    def children_of(sid: int, root: bool) -> tuple:
+        """``(joint table, the others' actions, prior list, children by prior)`` of a state."""
+        state = s_state[sid]
         table = joint_table(tuple(model.allowed(state, u) for u in range(k)))
-        pri = probs[arange_k, table].prod(axis=1)
+        pri = np.array(s_rows[sid][:k])[arange_k, table].prod(axis=1)
         s = pri.sum()
         pri = pri / s if s > 0 else np.full(len(table), 1.0 / len(table))
-        if node == 0:
+        if root:
             e = config.root_exploration
             pri = (1.0 - e) * pri + e / len(table)
         if use_net:
-            dist_a = tuple(0 if state.frozen[u] else int(probs[u].argmax()) for u in range(k, n))
+            dist_a = tuple(s_best[sid][k:])
         else:
             dist_a = tuple(0 if state.frozen[u] else int(rng.integers(NUM_ACTIONS)) for u in range(k, n))
-        nc = len(table)
-        prox[node], distal[node] = table, dist_a
-        prior_l[node] = pri.tolist()
+        return table, dist_a, pri.tolist(), np.argsort(-pri, kind="stable").tolist()
+
+    def open_node(node: int) -> None:
+        sid = sid_n[node]
+        if node == 0:  # the root's prior is mixed with uniform: its own
+            got = children_of(sid, True)
+        else:
+            got = s_open[sid]
+            if got is None:
+                got = children_of(sid, False)
+                if reuse_children:
+                    s_open[sid] = got
+        prox[node], distal[node], prior_l[node], by_prior[node] = got
+        nc = len(got[0])
         visits[node] = [0.0] * nc
         wsum[node] = [0.0] * nc
         rew[node] = [0.0] * nc
         qraw[node] = [0.0] * nc
         visited[node] = []
-        by_prior[node] = np.argsort(-pri, kind="stable").tolist()
         next_new[node] = 0
         child[node] = [-1] * nc
         opened[node] = True
 
-    def leaf_value(state: ImdpState, vals: list[float]) -> float:
-        if not use_net:
-            return model.rollout_value(state, rng, config.rollout_depth, gamma)
-        return weight * sum(vals)
-
-    probs0, vals0 = yield from evaluate(state0)
-    add_node(state0, probs0, vals0, 0)
+    sid0 = yield from state_id(state0)
+    add_node(sid0, 0)
     lo, hi = math.inf, -math.inf
     expansions = 0
     max_depth = 0
@@ -305,8 +348,12 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
             break
         node = 0
         path = []
-        normalise = hi > lo
-        inv = 1.0 / (hi - lo) if normalise else 0.0
+        # q = (R + gamma * W / N - lo) / (hi - lo) once two values differ, the raw value before
+        # (- 0.0 and * 1.0 are exact). Every stored value is >= lo, so q needs no clamp at 0.
+        if hi > lo:
+            lo_q, inv = lo, 1.0 / (hi - lo)
+        else:
+            lo_q, inv = 0.0, 1.0
         while True:
             if not opened[node]:
                 open_node(node)
@@ -314,7 +361,6 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
             # index). Every unvisited child scores A * P, so only the best of them (the next in
             # prior order) competes with the visited ones.
             a_coef = c_puct * sqrt(total[node] + 1)
-            pri = prior_l[node]
             order, pos = by_prior[node], next_new[node]
             ch = child[node]
             while pos < len(order) and ch[order[pos]] >= 0:
@@ -322,17 +368,12 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
             next_new[node] = pos
             if pos < len(order):
                 j = order[pos]
-                best = a_coef * (pri[j] / 1.0)
+                best = a_coef * (prior_l[node][j] / 1.0)
             else:
                 j, best = -1, -math.inf
-            nv, qr = visits[node], qraw[node]
+            nv, qr, pri = visits[node], qraw[node], prior_l[node]
             for i in visited[node]:
-                q = qr[i]
-                if normalise:
-                    q = (q - lo) * inv
-                    if q < 0.0:
-                        q = 0.0
-                sc = a_coef * (pri[i] / (1.0 + nv[i])) + q
+                sc = a_coef * (pri[i] / (1.0 + nv[i])) + (qr[i] - lo_q) * inv
                 if sc > best or (sc == best and i < j):
                     j, best = i, sc
             path.append((node, j))
@@ -340,21 +381,29 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
             if nxt < 0:
                 break
             node = nxt
-        actions = tuple(prox[node][j].tolist()) + distal[node]
-        state, r, newly = model.step(states[node], actions)
-        for u in newly:
-            # Reached its goal: its next goal is unknown, so what it would earn from then on is
-            # paid now as the value it had one step before (never discounted further).
-            r += gamma * weight * values[node][u]
+        sid = sid_n[node]
+        known = transition.get((sid, j)) if reuse_children else None
+        if known is None:
+            actions = tuple(prox[node][j].tolist()) + distal[node]
+            state, r, newly = model.step(s_state[sid], actions)
+            for u in newly:
+                # Reached its goal: its next goal is unknown, so what it would earn from then on is
+                # paid now as the value it had one step before (never discounted further).
+                r += gamma * weight * s_vals[sid][u]
+            csid = yield from state_id(state)
+            if reuse_children:
+                transition[sid, j] = (csid, r)
+        else:
+            csid, r = known
+            counters[1] += s_live[csid]
         rew[node][j] = r
-        probs, vals = yield from evaluate(state)
         d = depth_of[node] + 1
-        child[node][j] = add_node(state, probs, vals, d)
+        child[node][j] = add_node(csid, d)
         visited[node].append(j)
         if d > max_depth:
             max_depth = d
         expansions += 1
-        g = leaf_value(state, vals)
+        g = s_leaf[csid] if use_net else model.rollout_value(s_state[csid], rng, config.rollout_depth, gamma)
         for nd, jj in reversed(path):
             nv = visits[nd]
             nv[jj] += 1.0
@@ -384,14 +433,19 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
         joint_actions=joint,
         prior=prior0,
         q_values=qvals,
-        root_values=np.array(values[0], dtype=np.float64),
+        root_values=np.array(s_vals[sid0], dtype=np.float64),
         chosen_child=best,
         expansions=expansions,
         evaluations=counters[0],
         cache_hits=counters[1],
         tree_depth=max_depth,
+        distinct_states=len(s_state),
         seconds_total=time.perf_counter() - t_start,
     )
+
+
+_ONES = np.ones(NUM_ACTIONS)
+_ONES.setflags(write=False)
 
 
 class _NoCache(dict):
@@ -415,15 +469,16 @@ def search(root_state: ImdpState | None, model: Imdp, evaluator: Evaluator, conf
     features = model.ctx.features
     norm = feature_normalisation(evaluator)
     spent = 0.0
-    try:
-        request = next(gen)
-        while True:
-            t0 = time.perf_counter()
-            answer = evaluator(features(request, norm))
-            spent += time.perf_counter() - t0
-            request = gen.send(answer)
-    except StopIteration as stop:
-        result = stop.value
+    with _collector_paused():
+        try:
+            request = next(gen)
+            while True:
+                t0 = time.perf_counter()
+                answer = evaluator(features(request, norm))
+                spent += time.perf_counter() - t0
+                request = gen.send(answer)
+        except StopIteration as stop:
+            result = stop.value
     return _with_eval_time(result, spent)
 
 
@@ -434,6 +489,11 @@ def run_lockstep(coroutines: Sequence[SearchCoroutine], evaluator: Evaluator, ma
     deterministic, i.e. a row's output must not depend on the other rows of its batch).
     ``map_ctx``: the :class:`~.imdp.MapContext` every tree's IMDP was built on.
     """
+    with _collector_paused():
+        return _run_lockstep(coroutines, evaluator, map_ctx)
+
+
+def _run_lockstep(coroutines: Sequence[SearchCoroutine], evaluator: Evaluator, map_ctx) -> list[SearchResult]:
     features = map_ctx.features
     norm = feature_normalisation(evaluator)
     results: list[Optional[SearchResult]] = [None] * len(coroutines)
@@ -461,6 +521,24 @@ def run_lockstep(coroutines: Sequence[SearchCoroutine], evaluator: Evaluator, ma
             lo = hi
         pending = nxt
     return [_with_eval_time(r, s) for r, s in zip(results, spent)]
+
+
+@contextmanager
+def _collector_paused():
+    """Pause Python's cyclic garbage collector for one decision.
+
+    A search allocates tens of thousands of small lists and tuples, none in a reference cycle
+    (refcounting frees them); each allocation burst would otherwise trigger collections that
+    walk every object a long-lived situation cache holds (measured: 25 % of a decision with a
+    fleet cache). Restored afterwards, so cycles made elsewhere are still collected.
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
 
 
 def feature_normalisation(evaluator) -> str:
