@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Decision cost of two commits, measured alternately (A B A B ...) so that a noisy machine
+# weighs on both alike: bench/bench_mcts.py from a scratch worktree of each commit.
+#
+#   bash bench/compare_commits.sh OLD NEW [ROUNDS] [bench_mcts.py options...]
+#   e.g. bash bench/compare_commits.sh 239eb0b HEAD 2 --instances warehouse:128 --steps 4
+set -euo pipefail
+old=$1 new=$2 rounds=${3:-2}
+shift $(( $# >= 3 ? 3 : $# ))
+repo=$(git rev-parse --show-toplevel)
+python=${PYTHON:-python}
+scratch=$(mktemp -d -t mats_ros_compare.XXXXXX)
+trap 'git -C "$repo" worktree remove --force "$scratch/a" >/dev/null 2>&1 || true;
+      git -C "$repo" worktree remove --force "$scratch/b" >/dev/null 2>&1 || true; rm -rf "$scratch"' EXIT
+git -C "$repo" worktree add --detach "$scratch/a" "$old" >/dev/null 2>&1
+git -C "$repo" worktree add --detach "$scratch/b" "$new" >/dev/null 2>&1
+for round in $(seq "$rounds"); do
+  for side in a b; do
+    commit=$([ $side = a ] && echo "$old" || echo "$new")
+    echo "== round $round, $commit ($(git -C "$scratch/$side" rev-parse --short HEAD))"
+    (cd "$scratch/$side" && PYTHONPATH="$scratch/$side" "$python" bench/bench_mcts.py "$@")
+  done
+done
