@@ -85,7 +85,6 @@ class MapContext:
         self.window_offsets = frozenset(offsets)
         self.window_cells: dict[int, frozenset] = {}  # cell -> flat ids of its window (see window_of)
         self._window_flat = np.array(offsets, dtype=np.int64)
-        self._window_index = {o: i for i, o in enumerate(offsets)}
         #: window column of a flat-id offset ``o`` at ``o + _offset_span`` (-1 outside the window)
         self._offset_span = r * self.wp + r
         self._column_of_offset = np.full(2 * self._offset_span + 1, -1, dtype=np.int64)
