@@ -15,6 +15,7 @@ rest), measured with timers around those calls. Also: evaluations and cache hits
 from __future__ import annotations
 
 import argparse
+import gc
 import statistics
 import time
 
@@ -92,6 +93,10 @@ def bench_instance(name: str, n: int, args) -> dict:
                          CostToGo(grid)) for i in range(n)]
     for _ in range(args.warmup):
         world.step(np.asarray(act_all(warm, world.observe())))
+    # The warm-up fleet (its own distance fields, contexts and caches) is gone before measuring,
+    # as in a real run, where one fleet's state is all the process holds.
+    del warm
+    gc.collect()
     cfg = {"expansions": args.expansions}
     mats = [make_planner("mats-lp", grid, i, cfg, planner_rng(args.seed, i), ctg) for i in range(n)]
     tracer = [make_planner("cost-tracer", grid, i, {}, planner_rng(args.seed, i), ctg) for i in range(n)]

@@ -4,11 +4,14 @@
 #
 #   bash bench/compare_commits.sh OLD NEW [ROUNDS] [bench_mcts.py options...]
 #   e.g. bash bench/compare_commits.sh 239eb0b HEAD 2 --instances warehouse:128 --steps 4
+# BENCH=path/to/bench_mcts.py runs that one script on both commits' code (default: each
+# commit's own bench/bench_mcts.py).
 set -euo pipefail
 old=$1 new=$2 rounds=${3:-2}
 shift $(( $# >= 3 ? 3 : $# ))
 repo=$(git rev-parse --show-toplevel)
 python=${PYTHON:-python}
+bench=${BENCH:+$(realpath "$BENCH")}
 scratch=$(mktemp -d -t mats_ros_compare.XXXXXX)
 trap 'git -C "$repo" worktree remove --force "$scratch/a" >/dev/null 2>&1 || true;
       git -C "$repo" worktree remove --force "$scratch/b" >/dev/null 2>&1 || true; rm -rf "$scratch"' EXIT
@@ -18,6 +21,6 @@ for round in $(seq "$rounds"); do
   for side in a b; do
     commit=$([ $side = a ] && echo "$old" || echo "$new")
     echo "== round $round, $commit ($(git -C "$scratch/$side" rev-parse --short HEAD))"
-    (cd "$scratch/$side" && PYTHONPATH="$scratch/$side" "$python" bench/bench_mcts.py "$@")
+    (cd "$scratch/$side" && PYTHONPATH="$scratch/$side" "$python" "${bench:-bench/bench_mcts.py}" "$@")
   done
 done

@@ -7,7 +7,7 @@ from mats_ros.core.distances import CostToGo
 from mats_ros.core.maps import load_map, parse_pogema_text
 from mats_ros.core.observation import Observation, observe_all
 from mats_ros.core.rules import padded_obstacles, resolve_moves
-from mats_ros.planning.fast_rules import resolve_few
+from mats_ros.planning.fast_rules import resolve_few, step_cells
 from mats_ros.planning.imdp import Imdp, MapContext, imdp_robots, situation_features
 from mats_ros.policy.features import FeatureContext, features_from_observation
 
@@ -31,7 +31,11 @@ def test_fast_rules_equal_core_rules_on_random_scenes():
         wp = w + 2
         cells = ((cells_rc[:, 0] + 1) * wp + cells_rc[:, 1] + 1).tolist()
         actions = rng.integers(0, 5, size=n).tolist()
-        assert resolve_few(blocked.tolist(), wp, cells, actions) == resolve_moves(blocked, wp, cells, actions), trial
+        done = resolve_moves(blocked, wp, cells, actions)
+        assert resolve_few(blocked.tolist(), wp, cells, actions) == done, trial
+        delta = (0, -wp, wp, -1, 1)
+        assert step_cells(tuple(blocked.tolist()), wp, tuple(cells), actions) == tuple(
+            c + delta[a] for c, a in zip(cells, done)), trial
 
 
 def test_imdp_holds_robots_within_five_bfs_steps_sorted_by_distance():

@@ -206,3 +206,52 @@ def test_a_decision_leaves_the_garbage_collector_as_it_found_it():
             assert gc.isenabled() is state
     finally:
         (gc.enable if was else gc.disable)()
+
+
+def test_root_prior_is_the_mixed_product_of_the_branching_robots_probabilities():
+    # Three robots in an open room, all branching (K = 3): the prior of joint action
+    # (a0, a1, a2) is P0(a0) P1(a1) P2(a2) over the non-blocked actions, normalised, then
+    # mixed 0.4 / 0.6 with uniform.
+    grid, ctg, ctx, fctx = scene("""
+.......
+.......
+.......
+.......
+""")
+    o = obs(0, (1, 1), (3, 6), [((0, 2), (3, 0)), ((2, 2), (0, 6))])
+    evaluator = ShortestPathEvaluator(sharpness=3.0)
+    config = MatsLpConfig(expansions=30)
+    r = decide(ctx, fctx, o, evaluator, config)
+    model = Imdp.from_observation(ctx, o, ctg.distance(o.position, o.goal))
+    keys = model.situation_keys(model.root, range(model.n))
+    probs, _ = evaluator(ctx.features(keys, "window"))
+    joint = r.joint_actions
+    # (1, 1) and (2, 2) have all five actions; (0, 2) on the top row cannot go up
+    assert joint.shape[1] == 3 and len(joint) == 5 * 4 * 5 and not (joint[:, 1] == UP).any()
+    product = probs[0, joint[:, 0]] * probs[1, joint[:, 1]] * probs[2, joint[:, 2]]
+    expected = 0.4 * product / product.sum() + 0.6 / len(joint)
+    np.testing.assert_allclose(r.prior, expected, rtol=1e-12)
+
+
+def test_a_shared_cache_holds_what_the_evaluator_says():
+    from mats_ros.planning.mcts import SituationCache
+
+    grid, ctg, ctx, fctx = scene(CORRIDOR)
+    o = obs(0, (1, 3), (1, 5), [((1, 4), (1, 1))])
+    evaluator = ShortestPathEvaluator()
+    config = MatsLpConfig(expansions=40)
+    model = Imdp.from_observation(ctx, o, ctg.distance(o.position, o.goal))
+    cache = SituationCache()
+    first = search(None, model, evaluator, config, np.random.default_rng(0), cache)
+    assert len(cache) == first.evaluations > 0
+    keys = list(cache.slot)
+    probs, values = evaluator(ctx.features(keys, "window"))
+    for key, p, v in zip(keys, probs, values):
+        row, value, best = cache.get(key)
+        np.testing.assert_allclose(row, p, rtol=1e-12)
+        assert value == pytest.approx(float(v)) and best == int(np.argmax(p))
+    again = search(None, model, evaluator, config, np.random.default_rng(0), cache)
+    assert again.evaluations == 0 and again.action == first.action  # every situation known now
+    np.testing.assert_array_equal(again.visit_counts, first.visit_counts)
+    cache.clear()
+    assert len(cache) == 0 and cache.get(keys[0]) is None

@@ -14,25 +14,42 @@ from __future__ import annotations
 from ..core.rules import resolve_moves
 
 
+def _unconflicted_targets(blocked_flat, width_padded: int, cells, actions) -> list[int] | None:
+    """Every robot's target when POGEMA keeps every proposal (see the module docstring), else None."""
+    delta = (0, -width_padded, width_padded, -1, 1)
+    targets = [c + delta[a] for c, a in zip(cells, actions)]
+    if len(set(targets)) != len(targets):
+        return None
+    at = None
+    for c, t in zip(cells, targets):
+        if t != c:
+            if blocked_flat[t]:
+                return None
+            if at is None:
+                at = {cell: j for j, cell in enumerate(cells)}
+            j = at.get(t)
+            if j is not None and targets[j] == c:
+                return None  # a swap
+    return targets
+
+
 def resolve_few(blocked_flat, width_padded: int, cells: tuple[int, ...] | list[int],
                 actions: tuple[int, ...] | list[int]) -> list[int]:
     """Same contract as :func:`mats_ros.core.rules.resolve_moves` (flat ids of a padded grid).
 
-    ``blocked_flat`` may be any indexable of booleans (a list is fastest here).
+    ``blocked_flat`` may be any indexable of booleans (a list or tuple is fastest here).
     """
-    delta = (0, -width_padded, width_padded, -1, 1)
-    targets = [c + delta[a] for c, a in zip(cells, actions)]
-    if len(set(targets)) == len(targets):
-        at = None
-        for c, t in zip(cells, targets):
-            if t != c:
-                if blocked_flat[t]:
-                    break
-                if at is None:
-                    at = {cell: j for j, cell in enumerate(cells)}
-                j = at.get(t)
-                if j is not None and targets[j] == c:
-                    break  # a swap
-        else:
-            return list(actions)
+    if _unconflicted_targets(blocked_flat, width_padded, cells, actions) is not None:
+        return list(actions)
     return resolve_moves(blocked_flat, width_padded, list(cells), list(actions))
+
+
+def step_cells(blocked_flat, width_padded: int, cells: tuple[int, ...] | list[int],
+               actions: tuple[int, ...] | list[int]) -> tuple[int, ...]:
+    """The robots' cells after one step: ``cells[i] + move`` of :func:`resolve_few`'s actions."""
+    targets = _unconflicted_targets(blocked_flat, width_padded, cells, actions)
+    if targets is not None:
+        return tuple(targets)
+    done = resolve_moves(blocked_flat, width_padded, list(cells), list(actions))
+    delta = (0, -width_padded, width_padded, -1, 1)
+    return tuple([c + delta[a] for c, a in zip(cells, done)])

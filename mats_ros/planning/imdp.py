@@ -5,7 +5,7 @@ the cells and *current* goals of the robots in its field of view (no ids, no fut
 The IMDP holds the planning robot plus the robots it sees that are reachable within
 ``imdp_radius`` BFS steps (5 in the paper), sorted by that distance (ties: row-major order of
 the observation), the planning robot first. Every other cell of the map is empty. Steps follow
-the world's rules (:mod:`mats_ros.planning.fast_rules`, which falls back on
+the world's rules (:func:`mats_ros.planning.fast_rules.step_cells`, which falls back on
 :func:`mats_ros.core.rules.resolve_moves`).
 
 Reward (CostTracer's): a robot earns ``reward`` when it reaches a cell strictly closer to its
@@ -40,7 +40,7 @@ from ..core.actions import NUM_ACTIONS
 from ..core.distances import UNREACHABLE, CostToGo
 from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
-from .fast_rules import resolve_few
+from .fast_rules import step_cells
 
 ON_GOAL_CHOICES = ("vanish", "freeze", "continue")
 
@@ -75,21 +75,29 @@ class MapContext:
         self.wp = w + 2 * r
         blocked = np.ones((h + 2 * r, w + 2 * r), dtype=bool)
         blocked[r:r + h, r:r + w] = grid.obstacles
-        self.blocked = blocked.ravel().tolist()
+        # Long-lived tables are tuples and bytes: the cyclic garbage collector stops looking at
+        # a tuple of ints after its first pass, but walks every list (a field has one entry per
+        # cell, and the fields of every goal met stay) at each full collection.
+        self.blocked = tuple(blocked.ravel().tolist())
         self.delta = (0, -self.wp, self.wp, -1, 1)
-        self._fields: dict[int, list[int]] = {}
+        self._fields: dict[int, tuple[int, ...]] = {}
         self._allowed: dict[int, tuple[int, ...]] = {}
         self._joint: dict[tuple, np.ndarray] = {}
         #: flat-id differences of the cells inside a robot's window
         offsets = [dr * self.wp + dc for dr in range(-r, r + 1) for dc in range(-r, r + 1)]  # row-major
-        self.window_offsets = frozenset(offsets)
-        self.window_cells: dict[int, frozenset] = {}  # cell -> flat ids of its window (see window_of)
+        #: ``in_window[v - c + window_origin]`` is 1 when flat cell ``v`` lies in the window around
+        #: ``c`` (any two padded cells: the table spans every difference of flat ids)
+        self.window_origin = len(self.blocked)
+        near = bytearray(2 * self.window_origin + 1)
+        for o in offsets:
+            near[o + self.window_origin] = 1
+        self.in_window = bytes(near)
         self._window_flat = np.array(offsets, dtype=np.int64)
         #: window column of a flat-id offset ``o`` at ``o + _offset_span`` (-1 outside the window)
         self._offset_span = r * self.wp + r
         self._column_of_offset = np.full(2 * self._offset_span + 1, -1, dtype=np.int64)
         self._column_of_offset[np.array(offsets) + self._offset_span] = np.arange(len(offsets))
-        self._slot: dict[int, int] = {}
+        self._slot_of = np.full(len(self.blocked), -1, dtype=np.int64)  # goal flat id -> bank row
         self._bank = np.empty((0, (h + 2 * r) * self.wp), dtype=np.int32)
         self._bank_used = 0
 
@@ -100,8 +108,8 @@ class MapContext:
         r, c = divmod(flat, self.wp)
         return r - self.radius, c - self.radius
 
-    def padded_field(self, goal: Cell) -> list[int]:
-        """Distances to ``goal`` of every padded cell, as a flat list (UNREACHABLE off the map)."""
+    def padded_field(self, goal: Cell) -> tuple[int, ...]:
+        """Distances to ``goal`` of every padded cell, flat (UNREACHABLE off the map)."""
         key = self.flat(goal)
         f = self._fields.get(key)
         if f is None:
@@ -116,9 +124,9 @@ class MapContext:
             grown[:self._bank_used] = self._bank[:self._bank_used]
             self._bank = grown
         self._bank[self._bank_used] = row
-        self._slot[key] = self._bank_used
+        self._slot_of[key] = self._bank_used
         self._bank_used += 1
-        self._fields[key] = row.tolist()
+        self._fields[key] = tuple(row.tolist())
 
     def features(self, keys: Sequence[tuple], normalisation: str = "window") -> np.ndarray:
         """``float32 [B, 2, m, m]`` CostTracer features of situation keys (see
@@ -135,9 +143,13 @@ class MapContext:
         out = np.zeros((b, 2, m * m), dtype=np.float32)
         if b == 0:
             return out.reshape(b, 2, m, m)
-        slots = np.fromiter((self._slot[k[0]] for k in keys), dtype=np.int64, count=b)
-        cells = np.fromiter((k[1] for k in keys), dtype=np.int64, count=b)
-        d_best = np.fromiter((k[2] for k in keys), dtype=np.int64, count=b)
+        # every key's ints in one array: goal, cell, d_best, then the occupied cells
+        counts = np.fromiter(map(len, keys), dtype=np.int64, count=b)
+        ints = np.fromiter(itertools.chain.from_iterable(keys), dtype=np.int64, count=int(counts.sum()))
+        starts = np.cumsum(counts) - counts
+        slots = self._slot_of[ints[starts]]
+        cells = ints[starts + 1]
+        d_best = ints[starts + 2]
         d = self._bank[slots[:, None], cells[:, None] + self._window_flat[None, :]]  # int32 [B, m*m]
         valid = d < UNREACHABLE
         centre = (m * m) // 2
@@ -155,21 +167,13 @@ class MapContext:
         np.copyto(cost, np.float32(BLOCKED_VALUE), where=~valid)
         cost[:, centre] = progress_signal(d_now, d_best)
         out[:, 1] = cost
-        counts = [len(k[3]) for k in keys]
-        occupied = np.fromiter(itertools.chain.from_iterable(k[3] for k in keys), dtype=np.int64, count=sum(counts))
-        rows = np.repeat(np.arange(b), counts)
-        cols = self._column_of_offset[occupied - cells[rows] + self._offset_span]
+        owner = np.repeat(np.arange(b), counts)
+        is_occupied = np.arange(len(ints)) - starts[owner] >= 3
+        rows = owner[is_occupied]
+        cols = self._column_of_offset[ints[is_occupied] - cells[rows] + self._offset_span]
         flat = out.reshape(b, 2 * m * m)  # channel 0 = the first m*m entries of a row
         flat[rows, cols] = 1.0
         return out.reshape(b, 2, m, m)
-
-    def window_of(self, cell: int) -> frozenset:
-        """The flat ids of the cells in the window around ``cell`` (memoised in ``window_cells``)."""
-        win = self.window_cells.get(cell)
-        if win is None:
-            win = frozenset(cell + o for o in self.window_offsets)
-            self.window_cells[cell] = win
-        return win
 
     def allowed(self, cell: int) -> tuple[int, ...]:
         """Actions from flat cell ``cell`` that do not run into an obstacle (wait included)."""
@@ -181,12 +185,21 @@ class MapContext:
 
     def joint_table(self, action_sets: tuple[tuple[int, ...], ...]) -> np.ndarray:
         """``int64 [prod(len), len(action_sets)]``: the cartesian product, first robot major."""
-        t = self._joint.get(action_sets)
-        if t is None:
-            t = np.array(list(itertools.product(*action_sets)), dtype=np.int64).reshape(-1, len(action_sets))
+        return self.joint_index(action_sets)[0]
+
+    def joint_index(self, action_sets: tuple[tuple[int, ...], ...]) -> tuple[np.ndarray, np.ndarray]:
+        """``(joint_table(action_sets), flat)``: ``flat int64 [rows]`` numbers each joint action
+        ``(a_0, ..., a_{k-1})`` as ``sum a_u * 5**(k-1-u)``, its index in the flattened outer
+        product of ``k`` per-robot vectors of length 5."""
+        got = self._joint.get(action_sets)
+        if got is None:
+            k = len(action_sets)
+            t = np.array(list(itertools.product(*action_sets)), dtype=np.int64).reshape(-1, k)
+            flat = t @ (NUM_ACTIONS ** np.arange(k - 1, -1, -1, dtype=np.int64))
             t.setflags(write=False)
-            self._joint[action_sets] = t
-        return t
+            flat.setflags(write=False)
+            got = self._joint[action_sets] = (t, flat)
+        return got
 
 
 def imdp_robots(ctx: MapContext, observation: Observation, imdp_radius: int) -> list[tuple[Cell, Cell]]:
@@ -247,21 +260,17 @@ class Imdp:
         """
         ctx = self.ctx
         frozen = state.frozen
-        delta = ctx.delta
         if not any(frozen):
-            done = resolve_few(ctx.blocked, ctx.wp, state.cells, actions)
-            cells = tuple([c + delta[a] for c, a in zip(state.cells, done)])
+            cells = step_cells(ctx.blocked, ctx.wp, state.cells, actions)
         elif self.vanish:  # gone robots take no part in the step
             live = [u for u in range(self.n) if not frozen[u]]
-            done = resolve_few(ctx.blocked, ctx.wp, [state.cells[u] for u in live], [actions[u] for u in live])
+            moved = step_cells(ctx.blocked, ctx.wp, [state.cells[u] for u in live], [actions[u] for u in live])
             nxt = list(state.cells)
-            for u, a in zip(live, done):
-                nxt[u] += delta[a]
+            for u, c in zip(live, moved):
+                nxt[u] = c
             cells = tuple(nxt)
         else:
-            acts = [0 if f else a for a, f in zip(actions, frozen)]
-            done = resolve_few(ctx.blocked, ctx.wp, state.cells, acts)
-            cells = tuple([c + delta[a] for c, a in zip(state.cells, done)])
+            cells = step_cells(ctx.blocked, ctx.wp, state.cells, [0 if f else a for a, f in zip(actions, frozen)])
         d_best = list(state.d_best)
         gained = 0
         newly = ()
@@ -290,35 +299,33 @@ class Imdp:
     def situation_keys(self, state: ImdpState, robots: Sequence[int]) -> list[tuple]:
         """A hashable key per robot in ``robots``: everything its features depend on.
 
-        ``(goal, cell, d_best', occupied)`` in flat ids, ``occupied`` = the cells of the IMDP
+        ``(goal, cell, d_best', *occupied)`` in flat ids, ``occupied`` = the cells of the IMDP
         robots inside its window, sorted (itself included), ``d_best'`` = ``d_best``
         raised to ``d_now - 63`` (the features see only ``min(d_now - d_best + 1, 64)``).
+        One flat tuple of ints: cheap to hash, and one object for the garbage collector.
         """
         cells = state.cells
         if self.vanish and any(state.frozen):
-            present = [c for c, f in zip(cells, state.frozen) if not f]
+            present = sorted([c for c, f in zip(cells, state.frozen) if not f])
         else:
-            present = cells
-        windows = self.ctx.window_cells
+            present = sorted(cells)
+        near, origin = self.ctx.in_window, self.ctx.window_origin
         out = []
         for u in robots:
             cu = cells[u]
-            win = windows.get(cu)
-            if win is None:
-                win = self.ctx.window_of(cu)
-            occ = tuple(sorted(win.intersection(present)))
+            shift = origin - cu
             d_now = self.dist[u][cu]
             db = state.d_best[u]
             if db < d_now - 63:
                 db = d_now - 63
-            out.append((self.goal_flat[u], cu, db, occ))
+            out.append((self.goal_flat[u], cu, db, *[v for v in present if near[v + shift]]))
         return out
 
     def situations_of(self, state: ImdpState, keyed: Sequence[tuple[int, tuple]]) -> list[Situation]:
         """:data:`Situation` records (map coordinates) of ``[(robot, key), ...]``."""
         rc = self.ctx.rc
         out = []
-        for u, (_, cu, db, occ) in keyed:
+        for u, (_, cu, db, *occ) in keyed:
             r, c = rc(cu)
             g = self.goals[u]
             out.append((r, c, g[0], g[1], db, tuple(rc(v) for v in occ)))

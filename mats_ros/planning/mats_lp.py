@@ -27,7 +27,7 @@ from ..core.distances import CostToGo
 from ..core.grid import GridMap
 from ..core.observation import Observation
 from .imdp import Imdp, MapContext
-from .mcts import Evaluator, MatsLpConfig, SearchResult, run_lockstep, search, search_coroutine
+from .mcts import Evaluator, MatsLpConfig, SearchResult, SituationCache, run_lockstep, search, search_coroutine
 
 # Map-wide precomputation shared by every planner of one world (keyed by its CostToGo): a pure
 # memo (padded fields, action tables), never behaviour.
@@ -86,9 +86,9 @@ class MatsLpPlanner:
         self.evaluator = evaluator
         if config.cache == "fleet":
             # keep the evaluator alive with its cache so its id is never reused
-            self._cache = fleet.setdefault(id(evaluator), ({}, evaluator))[0]
+            self._cache = fleet.setdefault(id(evaluator), (SituationCache(), evaluator))[0]
         elif config.cache == "robot":
-            self._cache = {}
+            self._cache = SituationCache()
         else:
             self._cache = None
         self._goal_index: Optional[int] = None
@@ -107,7 +107,7 @@ class MatsLpPlanner:
         c = self.config
         return Imdp.from_observation(self.map_ctx, observation, self.d_best, c.imdp_radius, c.reward, c.on_goal)
 
-    def _decision_cache(self) -> Optional[dict]:
+    def _decision_cache(self) -> Optional[SituationCache]:
         if self._cache is not None and len(self._cache) > self.config.cache_entries:
             self._cache.clear()
         return self._cache

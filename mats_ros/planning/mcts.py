@@ -6,8 +6,9 @@ the IMDP model, the evaluator and the config, and returns a frozen :class:`Searc
 Tree. A node is an IMDP state. Its children are joint actions: the first ``K`` IMDP robots
 (``planning_agents``, the planning robot first) branch over every action that does not run into
 an obstacle; every other robot takes the CostTracer argmax in that state. Per node the search
-keeps flat lists over its children (prior ``P``, visits ``N``, value sums ``W``, edge rewards
-``R``, child ids), no per-child objects, built only once the selection passes through the node.
+keeps one record of flat lists over its children (prior ``P``, visits ``N``, value sums ``W``,
+edge rewards ``R``, child ids, ...), no per-child objects, built only once the selection passes
+through the node.
 
 - Prior of a child: product of the branching robots' CostTracer probabilities of their actions,
   normalised over the children; at the root mixed as ``(1 - e) * prior + e * uniform``
@@ -28,16 +29,22 @@ keeps flat lists over its children (prior ``P``, visits ``N``, value sums ``W``,
 
 Speed. All robots of a new node are evaluated in one call, and evaluations are cached by the
 robot's local situation (what its features depend on: cell, goal, clipped ``d_best``, robots in
-its window), so a situation met again costs a dict lookup; the cache may live for one decision,
-one robot or a whole in-process fleet (``cache``), which changes no decision because the
-network is a function of the situation. A state met again in the same tree (in a crowd about
-half of the new nodes: blocked moves are waits, and waits commute) reuses its evaluation, its
-children's priors and its transitions; the nodes keep their own statistics, so the tree is the
-same tree. The cyclic garbage collector is paused during a decision. Selection scores only the visited children plus the
-best unvisited one (every unvisited child scores ``A * P``), so a node costs O(visited) Python
-operations. The search is a generator that yields the situation keys it needs evaluated and
-receives ``(probs, values)``; :func:`search` feeds it from one evaluator, :func:`run_lockstep`
-feeds many trees with one features + network call per round.
+its window), so a situation met again costs a dict lookup (:class:`SituationCache`); the cache
+may live for one decision, one robot or a whole in-process fleet (``cache``), which changes no
+decision because the network is a function of the situation. A state met again in the same
+tree (in a crowd about half of the new nodes: blocked moves are waits, and waits commute)
+reuses its evaluation, its children's priors and its transitions; the nodes keep their own
+statistics, so the tree is the same tree. Selection scores only the visited children plus the
+best unvisited one (every unvisited child scores ``A * P``; ``P / (1 + N)`` is kept by the
+backup), so a node costs O(visited) Python operations.
+
+Memory is laid out for Python's cyclic garbage collector, which is paused during a decision:
+what outlives a decision (situation cache entries, distance fields, window tables) is plain
+ints, floats, arrays and tuples of them, which the collector stops walking after one pass.
+
+The search is a generator that yields the situation keys it needs evaluated and receives
+``(probs, values)``; :func:`search` feeds it from one evaluator, :func:`run_lockstep` feeds
+many trees with one features + network call per round.
 """
 
 from __future__ import annotations
@@ -189,8 +196,9 @@ SearchCoroutine = Generator[list, tuple, SearchResult]
 
 
 def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator,
-                     root_state: ImdpState | None = None, cache: dict | None = None) -> SearchCoroutine:
-    """The search as a generator (see the module docstring). ``cache``: situation -> (probs float64 [5], value, argmax action)."""
+                     root_state: ImdpState | None = None, cache: "SituationCache | None" = None) -> SearchCoroutine:
+    """The search as a generator (see the module docstring); ``cache`` is shared evaluations
+    (default: a fresh one for this decision; ignored with ``config.cache == "off"``)."""
     t_start = time.perf_counter()
     deadline = None if config.time_budget_ms is None else t_start + config.time_budget_ms / 1000.0
     state0 = model.root if root_state is None else root_state
@@ -199,13 +207,17 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
     gamma, c_puct = float(config.gamma), float(config.c_puct)
     use_net = config.policy == "cost-tracer"
     weight = 1.0 / n if config.value_combine == "mean" else 1.0  # per robot value in a leaf value
-    if config.cache == "off":
-        cache = _NoCache()
-    elif cache is None:
-        cache = {}
+    store = config.cache != "off"
+    if cache is None or not store:
+        cache = SituationCache()
+    slot_get = cache.slot.get
+    bank_rows, bank_vals, bank_best = cache.rows, cache.values, cache.best
     counters = [0, 0]  # evaluations, cache hits
-    arange_k = np.arange(k)[None, :]
-    joint_table = model.ctx.joint_table
+    joint_index = model.ctx.joint_index
+    situation_keys = model.situation_keys
+    step = model.step
+    allowed = model.allowed
+    outer = np.multiply.outer
 
     # Per distinct state (index = state id): a state met again anywhere in the tree (about half
     # of the new nodes in a crowd: waits and blocked moves lead to the same place) reuses its
@@ -215,70 +227,80 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
     reuse_children = reuse and use_net  # random moves of the others are drawn per node
     sid_of: dict[ImdpState, int] = {}
     s_state: list[ImdpState] = []
-    s_rows: list[list] = []          # per robot: CostTracer probabilities, float64 [5]
-    s_best: list[list[int]] = []     # per robot: the CostTracer's argmax action
-    s_vals: list[list[float]] = []   # per robot
+    s_rows: list = []                # per robot: CostTracer probabilities, float64 [5]
+    s_best: list = []                # per robot: the CostTracer's argmax action
+    s_vals: list = []                # per robot
     s_leaf: list[float] = []         # leaf value (network policy)
     s_live: list[int] = []           # robots still in play
-    s_open: list = []                # (joint table, others' actions, prior, prior order) or None
+    s_open: list = []                # children of the state (see children_of) or None
     transition: dict[tuple[int, int], tuple[int, float]] = {}  # (state id, child) -> (state id, reward)
 
-    # Per node (index = node id). A node's children statistics are built the first time the
-    # selection passes through it, so leaves cost only their evaluation. Statistics are plain
-    # lists (cheaper than numpy for one element at a time).
-    sid_n: list[int] = []            # state id
+    # Per node (index = node id): its state id and depth, and once the selection has passed
+    # through it (leaves cost only their evaluation) a record of its children, one flat list
+    # per statistic (cheaper than numpy for one element at a time):
+    # [total, by_prior, next_new, child, N, q, P, visited, W, R, nc, U] with
+    #   total     the node's own creation plus its children's visits
+    #   by_prior  children by decreasing prior (ties: lowest index)
+    #   next_new  position in by_prior of the best unvisited child: only it can be selected
+    #             among the unvisited ones, so by_prior is visited in order
+    #   child     child node ids (-1: not expanded)
+    #   N, W, R   visits, sums of backed-up values, edge rewards
+    #   q         R + gamma * W / N (visited children only)
+    #   P         prior
+    #   visited   indices of visited children, in order of first visit
+    #   U         P / (1 + N), kept up to date by the backup
+    sid_n: list[int] = []
     depth_of: list[int] = []
-    opened: list[bool] = []
+    rec_of: list = []
     prox: list = []                  # int64 [nc, k] branching robots' actions
     distal: list = []                # the other robots' actions (tuple)
-    prior_l: list = []               # [nc] prior
-    visits: list = []                # [nc] N
-    wsum: list = []                  # [nc] W, sum of backed-up values
-    rew: list = []                   # [nc] R, edge reward
-    qraw: list = []                  # [nc] R + gamma * W / N (visited children only)
-    visited: list = []               # indices of visited children, in order of first visit
-    by_prior: list = []              # children by decreasing prior (ties: lowest index)
-    next_new: list = []              # position in by_prior of the best unvisited child
-    child: list = []
-    total: list[int] = []
+    _TOTAL, _POS, _N, _Q, _P, _W, _R, _U = 0, 2, 4, 5, 6, 8, 9, 11
 
-    def evaluate(state: ImdpState):
-        """Per-robot ``(probs rows [5], values, argmax actions)`` of ``state`` (generator: may
-        yield a batch). A robot out of play gets a neutral row of ones (factor 1 in the joint
-        prior), value 0 (paid already) and action 0."""
+    def new_state(state: ImdpState):
+        """Evaluate a state not met before and give it an id (generator: may yield a batch).
+
+        A robot out of play gets a neutral row of ones (factor 1 in the joint prior), value 0
+        (paid already) and action 0.
+        """
         frozen = state.frozen
         if not use_net:
-            return [_ONES] * n, [0.0] * n, [0] * n
-        rows, vals, best = [_ONES] * n, [0.0] * n, [0] * n
-        live = [u for u in range(n) if not frozen[u]] if any(frozen) else range(n)
-        keys = model.situation_keys(state, live)
-        missing = []
-        for u, key in zip(live, keys):
-            hit = cache.get(key)
-            if hit is None:
-                missing.append((u, key))
-            else:
-                rows[u], vals[u], best[u] = hit
-        counters[1] += len(live) - len(missing)
-        if missing:
-            p, v = yield [key for _, key in missing]
-            counters[0] += len(missing)
-            p = np.asarray(p, dtype=np.float64)
-            v = np.asarray(v, dtype=np.float64).tolist()
-            top = p.argmax(axis=1).tolist()
-            for i, (u, key) in enumerate(missing):
-                entry = (p[i], v[i], top[i])
-                cache[key] = entry
-                rows[u], vals[u], best[u] = entry
-        return rows, vals, best
-
-    def state_id(state: ImdpState):
-        """The id of ``state``, evaluating it if it is new (generator: may yield a batch)."""
-        sid = sid_of.get(state) if reuse else None
-        if sid is not None:
-            counters[1] += s_live[sid]
-            return sid
-        rows, vals, best = yield from evaluate(state)
+            rows, vals, best = (_ONES,) * n, (0.0,) * n, (0,) * n
+        else:
+            some_out = any(frozen)
+            live = [u for u in range(n) if not frozen[u]] if some_out else range(n)
+            keys = situation_keys(state, live)
+            slots = [slot_get(key) for key in keys]
+            if some_out or None in slots:
+                rows, vals, best = [_ONES] * n, [0.0] * n, [0] * n
+                missing = []
+                for u, key, at in zip(live, keys, slots):
+                    if at is None:
+                        missing.append((u, key))
+                    else:
+                        rows[u], vals[u], best[u] = bank_rows[at], bank_vals[at], bank_best[at]
+                counters[1] += len(live) - len(missing)
+                if missing:
+                    p, v = yield [key for _, key in missing]
+                    counters[0] += len(missing)
+                    p = np.asarray(p, dtype=np.float64)
+                    new_rows = list(p)
+                    new_vals = np.asarray(v, dtype=np.float64).tolist()
+                    new_best = p.argmax(axis=1).tolist()
+                    if store:
+                        at = len(bank_rows)
+                        for _, key in missing:
+                            cache.slot[key] = at
+                            at += 1
+                        bank_rows.extend(new_rows)
+                        bank_vals.extend(new_vals)
+                        bank_best.extend(new_best)
+                    for (u, _), r, v_, b in zip(missing, new_rows, new_vals, new_best):
+                        rows[u], vals[u], best[u] = r, v_, b
+            else:  # every robot in play, every situation known
+                counters[1] += n
+                rows = [bank_rows[at] for at in slots]
+                vals = [bank_vals[at] for at in slots]
+                best = [bank_best[at] for at in slots]
         sid = len(s_state)
         if reuse:
             sid_of[state] = sid
@@ -287,26 +309,32 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
         s_vals.append(vals)
         s_best.append(best)
         s_leaf.append(weight * sum(vals))
-        s_live.append(n - sum(state.frozen))
+        s_live.append(n - sum(frozen))
         s_open.append(None)
         return sid
 
     def add_node(sid: int, depth: int) -> int:
         sid_n.append(sid)
         depth_of.append(depth)
-        opened.append(False)
-        for col in (prox, distal, prior_l, visits, wsum, rew, qraw, visited, by_prior, next_new, child):
-            col.append(None)
-        total.append(0)
+        rec_of.append(None)
+        prox.append(None)
+        distal.append(None)
         return len(sid_n) - 1
 
     def children_of(sid: int, root: bool) -> tuple:
         """``(joint table, the others' actions, prior list, children by prior)`` of a state."""
         state = s_state[sid]
-        table = joint_table(tuple(model.allowed(state, u) for u in range(k)))
-        pri = np.array(s_rows[sid][:k])[arange_k, table].prod(axis=1)
+        table, flat = joint_index(tuple([allowed(state, u) for u in range(k)]))
+        rows = s_rows[sid]
+        joint = rows[0]
+        for u in range(1, k):  # the product of the rows, first robot major: P(a0) * P(a1) * ...
+            joint = outer(joint, rows[u])
+        pri = joint.take(flat)  # a new array
         s = pri.sum()
-        pri = pri / s if s > 0 else np.full(len(table), 1.0 / len(table))
+        if s > 0:
+            pri /= s
+        else:
+            pri = np.full(len(table), 1.0 / len(table))
         if root:
             e = config.root_exploration
             pri = (1.0 - e) * pri + e / len(table)
@@ -314,9 +342,9 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
             dist_a = tuple(s_best[sid][k:])
         else:
             dist_a = tuple(0 if state.frozen[u] else int(rng.integers(NUM_ACTIONS)) for u in range(k, n))
-        return table, dist_a, pri.tolist(), np.argsort(-pri, kind="stable").tolist()
+        return table, dist_a, pri.tolist(), (-pri).argsort(kind="stable").tolist()
 
-    def open_node(node: int) -> None:
+    def open_node(node: int) -> list:
         sid = sid_n[node]
         if node == 0:  # the root's prior is mixed with uniform: its own
             got = children_of(sid, True)
@@ -326,18 +354,13 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
                 got = children_of(sid, False)
                 if reuse_children:
                     s_open[sid] = got
-        prox[node], distal[node], prior_l[node], by_prior[node] = got
-        nc = len(got[0])
-        visits[node] = [0.0] * nc
-        wsum[node] = [0.0] * nc
-        rew[node] = [0.0] * nc
-        qraw[node] = [0.0] * nc
-        visited[node] = []
-        next_new[node] = 0
-        child[node] = [-1] * nc
-        opened[node] = True
+        prox[node], distal[node], pri, order = got
+        nc = len(order)
+        rec = [0, order, 0, [-1] * nc, [0.0] * nc, [0.0] * nc, pri, [], [0.0] * nc, [0.0] * nc, nc, list(pri)]
+        rec_of[node] = rec
+        return rec
 
-    sid0 = yield from state_id(state0)
+    sid0 = yield from new_state(state0)
     add_node(sid0, 0)
     lo, hi = math.inf, -math.inf
     expansions = 0
@@ -355,28 +378,24 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
         else:
             lo_q, inv = 0.0, 1.0
         while True:
-            if not opened[node]:
-                open_node(node)
+            rec = rec_of[node]
+            if rec is None:
+                rec = open_node(node)
+            total, order, pos, ch, _, qr, pri, vis, _, _, nc, u = rec
             # argmax over children of A * P / (1 + N) + q, q = 0 if unvisited (ties: lowest
             # index). Every unvisited child scores A * P, so only the best of them (the next in
             # prior order) competes with the visited ones.
-            a_coef = c_puct * sqrt(total[node] + 1)
-            order, pos = by_prior[node], next_new[node]
-            ch = child[node]
-            while pos < len(order) and ch[order[pos]] >= 0:
-                pos += 1
-            next_new[node] = pos
-            if pos < len(order):
+            a_coef = c_puct * sqrt(total + 1)
+            if pos < nc:
                 j = order[pos]
-                best = a_coef * (prior_l[node][j] / 1.0)
+                best = a_coef * pri[j]
             else:
                 j, best = -1, -math.inf
-            nv, qr, pri = visits[node], qraw[node], prior_l[node]
-            for i in visited[node]:
-                sc = a_coef * (pri[i] / (1.0 + nv[i])) + (qr[i] - lo_q) * inv
+            for i in vis:
+                sc = a_coef * u[i] + (qr[i] - lo_q) * inv
                 if sc > best or (sc == best and i < j):
                     j, best = i, sc
-            path.append((node, j))
+            path.append((rec, j))
             nxt = ch[j]
             if nxt < 0:
                 break
@@ -385,48 +404,57 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
         known = transition.get((sid, j)) if reuse_children else None
         if known is None:
             actions = tuple(prox[node][j].tolist()) + distal[node]
-            state, r, newly = model.step(s_state[sid], actions)
-            for u in newly:
+            state, r, newly = step(s_state[sid], actions)
+            for robot in newly:
                 # Reached its goal: its next goal is unknown, so what it would earn from then on is
                 # paid now as the value it had one step before (never discounted further).
-                r += gamma * weight * s_vals[sid][u]
-            csid = yield from state_id(state)
+                r += gamma * weight * s_vals[sid][robot]
+            csid = sid_of.get(state) if reuse else None
+            if csid is None:
+                csid = yield from new_state(state)
+            else:
+                counters[1] += s_live[csid]
             if reuse_children:
                 transition[sid, j] = (csid, r)
         else:
             csid, r = known
             counters[1] += s_live[csid]
-        rew[node][j] = r
+        rec[_R][j] = r
+        rec[_POS] += 1  # the child expanded is always the best unvisited one
         d = depth_of[node] + 1
-        child[node][j] = add_node(csid, d)
-        visited[node].append(j)
+        ch[j] = add_node(csid, d)
+        vis.append(j)
         if d > max_depth:
             max_depth = d
         expansions += 1
         g = s_leaf[csid] if use_net else model.rollout_value(s_state[csid], rng, config.rollout_depth, gamma)
-        for nd, jj in reversed(path):
-            nv = visits[nd]
-            nv[jj] += 1.0
-            w = wsum[nd][jj] + g
-            wsum[nd][jj] = w
-            total[nd] += 1
-            rj = rew[nd][jj]
-            q = rj + gamma * w / nv[jj]
-            qraw[nd][jj] = q
+        for rec, jj in reversed(path):
+            nv = rec[_N]
+            c = nv[jj] + 1.0
+            nv[jj] = c
+            rec[_U][jj] = rec[_P][jj] / (1.0 + c)
+            ws = rec[_W]
+            w = ws[jj] + g
+            ws[jj] = w
+            rec[_TOTAL] += 1
+            rj = rec[_R][jj]
+            q = rj + gamma * w / c
+            rec[_Q][jj] = q
             if q < lo:
                 lo = q
             if q > hi:
                 hi = q
             g = rj + gamma * g
 
-    if not opened[0]:
-        open_node(0)
-    nv = np.array(visits[0])
-    prior0 = np.array(prior_l[0])
+    rec = rec_of[0]
+    if rec is None:
+        rec = open_node(0)
+    nv = np.array(rec[_N])
+    prior0 = np.array(rec[_P])
     order = np.lexsort((np.arange(len(nv)), -prior0, -nv))
     best = int(order[0])
     joint = np.concatenate([prox[0], np.tile(np.array(distal[0], dtype=np.int64), (len(nv), 1))], axis=1)
-    qvals = np.where(nv > 0, np.array(qraw[0]), np.nan)
+    qvals = np.where(nv > 0, np.array(rec[_Q]), np.nan)
     return SearchResult(
         action=int(prox[0][best, 0]),
         visit_counts=nv.astype(np.int64),
@@ -448,13 +476,41 @@ _ONES = np.ones(NUM_ACTIONS)
 _ONES.setflags(write=False)
 
 
-class _NoCache(dict):
-    def __setitem__(self, key, value) -> None:
-        pass
+class SituationCache:
+    """Evaluations of robot situations (keys of :meth:`.imdp.Imdp.situation_keys`).
+
+    ``slot[key]`` is the entry's index in three flat banks: ``rows`` (CostTracer probabilities,
+    float64 [5] views), ``values`` (float) and ``best`` (argmax action, int). None of those
+    objects is tracked by Python's cyclic garbage collector, so an entry adds one object for it
+    to walk (its key), not three: the first collection after a decision walks every new entry
+    (measured: ~0.2 s per warehouse step of 128 robots with tuple entries).
+    """
+
+    __slots__ = ("slot", "rows", "values", "best")
+
+    def __init__(self) -> None:
+        self.slot: dict[tuple, int] = {}
+        self.rows: list[np.ndarray] = []
+        self.values: list[float] = []
+        self.best: list[int] = []
+
+    def __len__(self) -> int:
+        return len(self.slot)
+
+    def get(self, key: tuple) -> Optional[tuple[np.ndarray, float, int]]:
+        """``(probs float64 [5], value, argmax action)`` of a situation, or None."""
+        at = self.slot.get(key)
+        return None if at is None else (self.rows[at], self.values[at], self.best[at])
+
+    def clear(self) -> None:
+        self.slot.clear()
+        self.rows.clear()
+        self.values.clear()
+        self.best.clear()
 
 
 def search(root_state: ImdpState | None, model: Imdp, evaluator: Evaluator, config: MatsLpConfig,
-           rng: np.random.Generator, cache: dict | None = None) -> SearchResult:
+           rng: np.random.Generator, cache: SituationCache | None = None) -> SearchResult:
     """Run one decision's search with one evaluator (see the module docstring).
 
     Args:
