@@ -89,3 +89,22 @@ def test_d_best_memory_resets_on_a_new_goal():
     assert p.d_best == 3
     p.act(Observation(0, 3, (0, 1), (7, 1), 1, (), 5))   # new goal: best is the new distance
     assert p.d_best == 7
+
+
+def test_a_fleet_time_budget_that_never_binds_changes_no_decision():
+    # In lockstep the fleet's trees share n * time_budget_ms; a budget far beyond what 40
+    # expansions take leaves every decision to the expansion count.
+    grid = load_map("random-16-15-1")
+    ref, _ = trajectory(grid, 10, 5, 6, MatsLpConfig(expansions=40), batched=True)
+    got, _ = trajectory(grid, 10, 5, 6, MatsLpConfig(expansions=40, time_budget_ms=1e7), batched=True)
+    np.testing.assert_array_equal(ref, got)
+
+
+def test_a_fleet_time_budget_stops_every_tree_in_lockstep():
+    grid = load_map("random-16-15-1")
+    ctg = CostToGo(grid)
+    world = LifelongWorld(make_instance(grid, 8, 2), 4, 5, ctg)
+    planners = fleet(grid, ctg, 8, 2, MatsLpConfig(expansions=10**6, time_budget_ms=2), ShortestPathEvaluator())
+    acts = act_all(planners, world.observe())
+    assert all(0 <= a < 5 for a in acts)
+    assert all(1 <= p.last_result.expansions < 10**6 for p in planners)

@@ -17,6 +17,7 @@ was assigned), reset when ``observation.goal_index`` changes. Nothing else survi
 
 from __future__ import annotations
 
+import time
 import weakref
 from dataclasses import fields, replace
 from typing import Any, Optional, Sequence, Union
@@ -126,15 +127,22 @@ class MatsLpPlanner:
     def act_batch(cls, planners: Sequence["MatsLpPlanner"], observations: Sequence[Observation]) -> list[int]:
         """All robots' moves, their trees advanced in lockstep with one evaluator call per round.
 
-        Decides exactly as ``act`` for a row-wise deterministic evaluator. Planners with a time
-        budget, different evaluators or maps decide one by one.
+        Decides exactly as ``act`` for a row-wise deterministic evaluator (without a time
+        budget). Anytime mode: when every planner has the same ``time_budget_ms``, the ``n``
+        trees share ``n * time_budget_ms`` of wall time, the time ``n`` one-by-one searches
+        would take, and all stop at that instant (so the budget is per robot-step on average,
+        and the batched network calls buy more expansions than ``n`` separate searches).
+        Planners with different budgets, evaluators or maps decide one by one.
         """
         first = planners[0] if planners else None
         same = first is not None and all(
             p.evaluator is first.evaluator and p.map_ctx is first.map_ctx for p in planners)
-        if not same or any(p.config.time_budget_ms is not None for p in planners):
+        budgets = {p.config.time_budget_ms for p in planners}
+        if not same or len(budgets) > 1:
             return [p.act(o) for p, o in zip(planners, observations)]
-        gens = [search_coroutine(p._model(o), p.config, p.rng, None, p._decision_cache())
+        budget = budgets.pop()
+        deadline = None if budget is None else time.perf_counter() + len(planners) * budget / 1000.0
+        gens = [search_coroutine(p._model(o), p.config, p.rng, None, p._decision_cache(), deadline)
                 for p, o in zip(planners, observations)]
         results = run_lockstep(gens, first.evaluator, first.map_ctx)
         for p, r in zip(planners, results):

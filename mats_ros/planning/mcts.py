@@ -74,7 +74,8 @@ class MatsLpConfig:
     Attributes:
         expansions: new tree nodes per decision (paper: 250); with a time budget, the cap.
         time_budget_ms: anytime mode: stop expanding once this many wall-clock ms are spent
-            (``None``: off; then ``expansions`` alone decides, deterministically).
+            (``None``: off; then ``expansions`` alone decides, deterministically). A fleet of
+            ``n`` planners deciding together (``act_batch``) shares ``n`` times this.
         planning_agents: ``K``, IMDP robots that branch over all non-blocked actions, the
             planning robot included (paper: 3).
         c_puct: exploration coefficient ``c`` (paper: 4.4).
@@ -196,11 +197,15 @@ SearchCoroutine = Generator[list, tuple, SearchResult]
 
 
 def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator,
-                     root_state: ImdpState | None = None, cache: "SituationCache | None" = None) -> SearchCoroutine:
+                     root_state: ImdpState | None = None, cache: "SituationCache | None" = None,
+                     deadline: float | None = None) -> SearchCoroutine:
     """The search as a generator (see the module docstring); ``cache`` is shared evaluations
-    (default: a fresh one for this decision; ignored with ``config.cache == "off"``)."""
+    (default: a fresh one for this decision; ignored with ``config.cache == "off"``).
+    ``deadline``: a ``time.perf_counter()`` instant after which no expansion starts (the first
+    always does); default: ``config.time_budget_ms`` from now, if set."""
     t_start = time.perf_counter()
-    deadline = None if config.time_budget_ms is None else t_start + config.time_budget_ms / 1000.0
+    if deadline is None and config.time_budget_ms is not None:
+        deadline = t_start + config.time_budget_ms / 1000.0
     state0 = model.root if root_state is None else root_state
     n = model.n
     k = min(config.planning_agents, n)
