@@ -82,7 +82,7 @@ class MapContext:
         self.delta = (0, -self.wp, self.wp, -1, 1)
         self._fields: dict[int, tuple[int, ...]] = {}
         self._allowed: dict[int, tuple[int, ...]] = {}
-        self._joint: dict[tuple, np.ndarray] = {}
+        self._joint: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         #: flat-id differences of the cells inside a robot's window
         offsets = [dr * self.wp + dc for dr in range(-r, r + 1) for dc in range(-r, r + 1)]  # row-major
         #: ``in_window[v - c + window_origin]`` is 1 when flat cell ``v`` lies in the window around
@@ -183,14 +183,11 @@ class MapContext:
             self._allowed[cell] = a
         return a
 
-    def joint_table(self, action_sets: tuple[tuple[int, ...], ...]) -> np.ndarray:
-        """``int64 [prod(len), len(action_sets)]``: the cartesian product, first robot major."""
-        return self.joint_index(action_sets)[0]
-
     def joint_index(self, action_sets: tuple[tuple[int, ...], ...]) -> tuple[np.ndarray, np.ndarray]:
-        """``(joint_table(action_sets), flat)``: ``flat int64 [rows]`` numbers each joint action
-        ``(a_0, ..., a_{k-1})`` as ``sum a_u * 5**(k-1-u)``, its index in the flattened outer
-        product of ``k`` per-robot vectors of length 5."""
+        """``(table, flat)``: ``table int64 [prod(len), len(action_sets)]`` is the cartesian
+        product of the action sets, first robot major; ``flat int64 [rows]`` numbers each joint
+        action ``(a_0, ..., a_{k-1})`` as ``sum a_u * 5**(k-1-u)``, its index in the flattened
+        outer product of ``k`` per-robot vectors of length 5."""
         got = self._joint.get(action_sets)
         if got is None:
             k = len(action_sets)
