@@ -7,7 +7,7 @@ from mats_ros.core.distances import CostToGo
 from mats_ros.core.maps import load_map, parse_pogema_text
 from mats_ros.core.observation import Observation, observe_all
 from mats_ros.core.rules import padded_obstacles, resolve_moves
-from mats_ros.planning.fast_rules import resolve_few, step_cells
+from mats_ros.planning.fast_rules import step_cells
 from mats_ros.planning.imdp import Imdp, MapContext, imdp_robots, situation_features
 from mats_ros.policy.features import FeatureContext, features_from_observation
 
@@ -32,8 +32,7 @@ def test_fast_rules_equal_core_rules_on_random_scenes():
         cells = ((cells_rc[:, 0] + 1) * wp + cells_rc[:, 1] + 1).tolist()
         actions = rng.integers(0, 5, size=n).tolist()
         done = resolve_moves(blocked, wp, cells, actions)
-        assert resolve_few(blocked.tolist(), wp, cells, actions) == done, trial
-        delta = (0, -wp, wp, -1, 1)
+        delta = (0, -wp, wp, -1, 1)  # one cell per action from a cell: equal cells = equal moves
         assert step_cells(tuple(blocked.tolist()), wp, tuple(cells), actions) == tuple(
             c + delta[a] for c, a in zip(cells, done)), trial
 

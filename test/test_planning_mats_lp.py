@@ -100,7 +100,7 @@ def test_a_fleet_time_budget_that_never_binds_changes_no_decision():
     np.testing.assert_array_equal(ref, got)
 
 
-def test_a_fleet_time_budget_stops_every_tree_in_lockstep():
+def test_a_binding_fleet_time_budget_stops_every_tree_of_the_batch():
     grid = load_map("random-16-15-1")
     ctg = CostToGo(grid)
     world = LifelongWorld(make_instance(grid, 8, 2), 4, 5, ctg)

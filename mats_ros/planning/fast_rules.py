@@ -4,7 +4,7 @@ Most simulated steps have no conflict at all. When every robot's target is free 
 and distinct from every other robot's target (a robot that waits targets its own cell) and no
 two robots swap cells, POGEMA's resolution keeps every proposal (no cell is claimed twice, so
 nobody waits and no wait propagates), including follow-the-leader chains and rotations; those
-proposals are returned as they are. Any other step goes through
+proposals are taken as they are. Any other step goes through
 :func:`mats_ros.core.rules.resolve_moves`, the single source of the rules. A test checks that
 both agree on random inputs.
 """
@@ -33,20 +33,10 @@ def _unconflicted_targets(blocked_flat, width_padded: int, cells, actions) -> li
     return targets
 
 
-def resolve_few(blocked_flat, width_padded: int, cells: tuple[int, ...] | list[int],
-                actions: tuple[int, ...] | list[int]) -> list[int]:
-    """Same contract as :func:`mats_ros.core.rules.resolve_moves` (flat ids of a padded grid).
-
-    ``blocked_flat`` may be any indexable of booleans (a list or tuple is fastest here).
-    """
-    if _unconflicted_targets(blocked_flat, width_padded, cells, actions) is not None:
-        return list(actions)
-    return resolve_moves(blocked_flat, width_padded, list(cells), list(actions))
-
-
 def step_cells(blocked_flat, width_padded: int, cells: tuple[int, ...] | list[int],
                actions: tuple[int, ...] | list[int]) -> tuple[int, ...]:
-    """The robots' cells after one step: ``cells[i] + move`` of :func:`resolve_few`'s actions."""
+    """The robots' cells after one step, by the rules of :func:`mats_ros.core.rules.resolve_moves`
+    (flat ids of a padded grid; ``blocked_flat`` any indexable of booleans, a tuple is fastest)."""
     targets = _unconflicted_targets(blocked_flat, width_padded, cells, actions)
     if targets is not None:
         return tuple(targets)

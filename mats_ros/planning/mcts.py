@@ -212,8 +212,8 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
     gamma, c_puct = float(config.gamma), float(config.c_puct)
     use_net = config.policy == "cost-tracer"
     weight = 1.0 / n if config.value_combine == "mean" else 1.0  # per robot value in a leaf value
-    store = config.cache != "off"
-    if cache is None or not store:
+    reuse = config.cache != "off"  # situations across the cache, states within the tree
+    if cache is None or not reuse:
         cache = SituationCache()
     slot_get = cache.slot.get
     bank_rows, bank_vals, bank_best = cache.rows, cache.values, cache.best
@@ -228,7 +228,6 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
     # of the new nodes in a crowd: waits and blocked moves lead to the same place) reuses its
     # evaluation, its children's priors and its transitions, which are functions of the state
     # alone. The tree itself is not merged: every node keeps its own statistics.
-    reuse = config.cache != "off"
     reuse_children = reuse and use_net  # random moves of the others are drawn per node
     sid_of: dict[ImdpState, int] = {}
     s_state: list[ImdpState] = []
@@ -291,7 +290,7 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
                     new_rows = list(p)
                     new_vals = np.asarray(v, dtype=np.float64).tolist()
                     new_best = p.argmax(axis=1).tolist()
-                    if store:
+                    if reuse:
                         at = len(bank_rows)
                         for _, key in missing:
                             cache.slot[key] = at
