@@ -8,6 +8,8 @@
   <license>MIT</license>
 
   <buildtool_depend>ament_python</buildtool_depend>
+  <!-- the search tree in C (mats_ros/planning/_puct_tree.c); without it the Python tree is used -->
+  <build_depend>python3-dev</build_depend>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>

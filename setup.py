@@ -2,7 +2,7 @@
 
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = "mats_ros"
 
@@ -21,6 +21,9 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/msg_schemas", glob("msg_schemas/*.json")),
     ],
+    # The search tree in C (mats_ros/planning/puct_tree.py falls back on Python without it).
+    ext_modules=[Extension(f"{PACKAGE}.planning._puct_tree", [f"{PACKAGE}/planning/_puct_tree.c"],
+                           extra_compile_args=["-O2", "-ffp-contract=off", "-std=c11"], optional=True)],
     install_requires=["numpy", "scipy", "jsonschema", "pyyaml"],
     zip_safe=False,
     entry_points={

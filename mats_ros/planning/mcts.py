@@ -5,10 +5,11 @@ the IMDP model, the evaluator and the config, and returns a frozen :class:`Searc
 
 Tree. A node is an IMDP state. Its children are joint actions: the first ``K`` IMDP robots
 (``planning_agents``, the planning robot first) branch over every action that does not run into
-an obstacle; every other robot takes the CostTracer argmax in that state. Per node the search
-keeps one record of flat lists over its children (prior ``P``, visits ``N``, value sums ``W``,
-edge rewards ``R``, child ids, ...), no per-child objects, built only once the selection passes
-through the node.
+an obstacle; every other robot takes the CostTracer argmax in that state. The statistics (prior ``P``,
+visits ``N``, value sums ``W``, edge rewards ``R``, child ids, ...) live in a
+:mod:`.puct_tree`, flat arrays in C (or flat lists in Python where the C tree was not built),
+filled only once the selection passes through a node; this module keeps what is about IMDP
+states (evaluations, transitions, the joint actions of each node's children).
 
 - Prior of a child: product of the branching robots' CostTracer probabilities of their actions,
   normalised over the children; at the root mixed as ``(1 - e) * prior + e * uniform``
@@ -36,7 +37,7 @@ tree (in a crowd about half of the new nodes: blocked moves are waits, and waits
 reuses its evaluation, its children's priors and its transitions; the nodes keep their own
 statistics, so the tree is the same tree. Selection scores only the visited children plus the
 best unvisited one (every unvisited child scores ``A * P``; ``P / (1 + N)`` is kept by the
-backup), so a node costs O(visited) Python operations.
+backup), so a node costs O(visited) operations; the selection and backup loops run in C.
 
 Memory is laid out for Python's cyclic garbage collector, which is paused during a decision:
 what outlives a decision (situation cache entries, distance fields, window tables) is plain
@@ -61,6 +62,7 @@ import numpy as np
 from ..core.actions import NUM_ACTIONS
 from ..core.config import config_from_dict
 from .imdp import ON_GOAL_CHOICES, Imdp, ImdpState
+from .puct_tree import TREE_CHOICES, make_tree
 
 VALUE_COMBINE_CHOICES = ("mean", "sum")
 POLICY_CHOICES = ("cost-tracer", "random")
@@ -95,6 +97,8 @@ class MatsLpConfig:
             ``fleet`` (also across the robots of one in-process fleet). The network is a pure
             function of the situation, so the scope changes speed, never a decision.
         cache_entries: a persistent cache is emptied between decisions once it holds this many.
+        tree: the search tree's implementation, ``auto`` (C when built, else Python), ``c`` or
+            ``python``; both make the same decisions, bit for bit (:mod:`.puct_tree`).
     """
 
     expansions: int = 250
@@ -112,6 +116,7 @@ class MatsLpConfig:
     rollout_depth: int = 8
     cache: str = "fleet"
     cache_entries: int = 200_000
+    tree: str = "auto"
 
     def __post_init__(self) -> None:
         def need(name: str, ok: bool, what: str) -> None:
@@ -141,6 +146,7 @@ class MatsLpConfig:
         need("rollout_depth", is_int(self.rollout_depth) and self.rollout_depth >= 0, "an integer >= 0")
         need("cache", self.cache in CACHE_CHOICES, f"one of {CACHE_CHOICES}")
         need("cache_entries", is_int(self.cache_entries) and self.cache_entries >= 1, "an integer >= 1")
+        need("tree", self.tree in TREE_CHOICES, f"one of {TREE_CHOICES}")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "MatsLpConfig":
@@ -239,26 +245,15 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
     s_open: list = []                # children of the state (see children_of) or None
     transition: dict[tuple[int, int], tuple[int, float]] = {}  # (state id, child) -> (state id, reward)
 
-    # Per node (index = node id): its state id and depth, and once the selection has passed
-    # through it (leaves cost only their evaluation) a record of its children, one flat list
-    # per statistic (cheaper than numpy for one element at a time):
-    # [total, by_prior, next_new, child, N, q, P, visited, W, R, nc, U] with
-    #   total     the node's own creation plus its children's visits
-    #   by_prior  children by decreasing prior (ties: lowest index)
-    #   next_new  position in by_prior of the best unvisited child: only it can be selected
-    #             among the unvisited ones, so by_prior is visited in order
-    #   child     child node ids (-1: not expanded)
-    #   N, W, R   visits, sums of backed-up values, edge rewards
-    #   q         R + gamma * W / N (visited children only)
-    #   P         prior
-    #   visited   indices of visited children, in order of first visit
-    #   U         P / (1 + N), kept up to date by the backup
+    # Per node (index = node id, as in the tree): its state id, depth, and once opened the
+    # branching robots' actions of its children and the others' actions. The statistics are
+    # the tree's (:mod:`.puct_tree`).
+    tree = make_tree(c_puct, gamma, config.tree)
+    select, open_children, expand = tree.select, tree.open, tree.expand
     sid_n: list[int] = []
     depth_of: list[int] = []
-    rec_of: list = []
     prox: list = []                  # int64 [nc, k] branching robots' actions
     distal: list = []                # the other robots' actions (tuple)
-    _TOTAL, _POS, _N, _Q, _P, _W, _R, _U = 0, 2, 4, 5, 6, 8, 9, 11
 
     def new_state(state: ImdpState):
         """Evaluate a state not met before and give it an id (generator: may yield a batch).
@@ -317,13 +312,11 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
         s_open.append(None)
         return sid
 
-    def add_node(sid: int, depth: int) -> int:
+    def add_node(sid: int, depth: int) -> None:
         sid_n.append(sid)
         depth_of.append(depth)
-        rec_of.append(None)
         prox.append(None)
         distal.append(None)
-        return len(sid_n) - 1
 
     def children_of(sid: int, root: bool) -> tuple:
         """``(joint table, the others' actions, prior list, children by prior)`` of a state."""
@@ -348,7 +341,8 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
             dist_a = tuple(0 if state.frozen[u] else int(rng.integers(NUM_ACTIONS)) for u in range(k, n))
         return table, dist_a, pri.tolist(), (-pri).argsort(kind="stable").tolist()
 
-    def open_node(node: int) -> list:
+    def open_node(node: int) -> int:
+        """Give ``node`` its children in the tree; returns the child the selection picks."""
         sid = sid_n[node]
         if node == 0:  # the root's prior is mixed with uniform: its own
             got = children_of(sid, True)
@@ -359,51 +353,18 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
                 if reuse_children:
                     s_open[sid] = got
         prox[node], distal[node], pri, order = got
-        nc = len(order)
-        rec = [0, order, 0, [-1] * nc, [0.0] * nc, [0.0] * nc, pri, [], [0.0] * nc, [0.0] * nc, nc, list(pri)]
-        rec_of[node] = rec
-        return rec
+        return open_children(node, pri, order)
 
     sid0 = yield from new_state(state0)
     add_node(sid0, 0)
-    lo, hi = math.inf, -math.inf
     expansions = 0
     max_depth = 0
-    sqrt = math.sqrt
     while expansions < config.expansions:
         if deadline is not None and expansions > 0 and time.perf_counter() > deadline:
             break
-        node = 0
-        path = []
-        # q = (R + gamma * W / N - lo) / (hi - lo) once two values differ, the raw value before
-        # (- 0.0 and * 1.0 are exact). Every stored value is >= lo, so q needs no clamp at 0.
-        if hi > lo:
-            lo_q, inv = lo, 1.0 / (hi - lo)
-        else:
-            lo_q, inv = 0.0, 1.0
-        while True:
-            rec = rec_of[node]
-            if rec is None:
-                rec = open_node(node)
-            total, order, pos, ch, _, qr, pri, vis, _, _, nc, u = rec
-            # argmax over children of A * P / (1 + N) + q, q = 0 if unvisited (ties: lowest
-            # index). Every unvisited child scores A * P, so only the best of them (the next in
-            # prior order) competes with the visited ones.
-            a_coef = c_puct * sqrt(total + 1)
-            if pos < nc:
-                j = order[pos]
-                best = a_coef * pri[j]
-            else:
-                j, best = -1, -math.inf
-            for i in vis:
-                sc = a_coef * u[i] + (qr[i] - lo_q) * inv
-                if sc > best or (sc == best and i < j):
-                    j, best = i, sc
-            path.append((rec, j))
-            nxt = ch[j]
-            if nxt < 0:
-                break
-            node = nxt
+        node, j = select()
+        if j < 0:
+            j = open_node(node)
         sid = sid_n[node]
         known = transition.get((sid, j)) if reuse_children else None
         if known is None:
@@ -423,42 +384,23 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
         else:
             csid, r = known
             counters[1] += s_live[csid]
-        rec[_R][j] = r
-        rec[_POS] += 1  # the child expanded is always the best unvisited one
         d = depth_of[node] + 1
-        ch[j] = add_node(csid, d)
-        vis.append(j)
+        add_node(csid, d)
         if d > max_depth:
             max_depth = d
         expansions += 1
         g = s_leaf[csid] if use_net else model.rollout_value(s_state[csid], rng, config.rollout_depth, gamma)
-        for rec, jj in reversed(path):
-            nv = rec[_N]
-            c = nv[jj] + 1.0
-            nv[jj] = c
-            rec[_U][jj] = rec[_P][jj] / (1.0 + c)
-            ws = rec[_W]
-            w = ws[jj] + g
-            ws[jj] = w
-            rec[_TOTAL] += 1
-            rj = rec[_R][jj]
-            q = rj + gamma * w / c
-            rec[_Q][jj] = q
-            if q < lo:
-                lo = q
-            if q > hi:
-                hi = q
-            g = rj + gamma * g
+        expand(r, g)
 
-    rec = rec_of[0]
-    if rec is None:
-        rec = open_node(0)
-    nv = np.array(rec[_N])
-    prior0 = np.array(rec[_P])
+    if not tree.is_open(0):
+        open_node(0)
+    n_root, q_root, p_root = tree.stats(0)
+    nv = np.array(n_root)
+    prior0 = np.array(p_root)
     order = np.lexsort((np.arange(len(nv)), -prior0, -nv))
     best = int(order[0])
     joint = np.concatenate([prox[0], np.tile(np.array(distal[0], dtype=np.int64), (len(nv), 1))], axis=1)
-    qvals = np.where(nv > 0, np.array(rec[_Q]), np.nan)
+    qvals = np.where(nv > 0, np.array(q_root), np.nan)
     return SearchResult(
         action=int(prox[0][best, 0]),
         visit_counts=nv.astype(np.int64),
