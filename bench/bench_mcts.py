@@ -98,6 +98,8 @@ def bench_instance(name: str, n: int, args) -> dict:
     del warm
     gc.collect()
     cfg = {"expansions": args.expansions}
+    if args.tree is not None:
+        cfg["tree"] = args.tree
     mats = [make_planner("mats-lp", grid, i, cfg, planner_rng(args.seed, i), ctg) for i in range(n)]
     tracer = [make_planner("cost-tracer", grid, i, {}, planner_rng(args.seed, i), ctg) for i in range(n)]
     if args.single:
@@ -150,18 +152,28 @@ def bench_instance(name: str, n: int, args) -> dict:
     }
 
 
+def tree_name(backend) -> str:
+    try:
+        from mats_ros.planning.puct_tree import make_tree
+    except ImportError:  # a commit from before the tree module
+        return "python (inline)"
+    return "c" if type(make_tree(1.0, 1.0, backend or "auto")).__name__ == "PuctTree" else "python"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=8, help="measured steps per instance")
     ap.add_argument("--warmup", type=int, default=32, help="mats-lp@25-expansion steps before measuring")
     ap.add_argument("--expansions", type=int, default=250)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--tree", choices=("auto", "c", "python"), default=None,
+                    help="search tree implementation (default: the config's, auto = C when built)")
     ap.add_argument("--single", action="store_true", help="also time act() one robot at a time (and check equality)")
     ap.add_argument("--instances", type=parse_instances, default=list(INSTANCES),
                     help="MAP:ROBOTS,... (default: " + ",".join(f"{m}:{n}" for m, n in INSTANCES) + ")")
     args = ap.parse_args()
     print(f"mats-lp {args.expansions} expansions, median CPU ms per robot-step over {args.steps} steps "
-          f"(after {args.warmup} warm-up steps), one process")
+          f"(after {args.warmup} warm-up steps), one process, tree {tree_name(args.tree)}")
     head = (f"{'instance':18s} {'mats-lp':>8s} {'single':>8s} {'c-tracer':>8s}  "
             f"{'net%':>5s} {'feat%':>5s} {'sim%':>5s} {'tree%':>5s}  {'evals':>6s} {'hits':>6s} {'imdp n':>6s}")
     print(head)

@@ -17,6 +17,11 @@ trap 'git -C "$repo" worktree remove --force "$scratch/a" >/dev/null 2>&1 || tru
       git -C "$repo" worktree remove --force "$scratch/b" >/dev/null 2>&1 || true; rm -rf "$scratch"' EXIT
 git -C "$repo" worktree add --detach "$scratch/a" "$old" >/dev/null 2>&1
 git -C "$repo" worktree add --detach "$scratch/b" "$new" >/dev/null 2>&1
+for side in a b; do  # compiled parts (the C tree, where the commit has one), built in place
+  if grep -q ext_modules "$scratch/$side/setup.py"; then
+    (cd "$scratch/$side" && "$python" setup.py -q build_ext --inplace >/dev/null 2>&1)
+  fi
+done
 for round in $(seq "$rounds"); do
   for side in a b; do
     commit=$([ $side = a ] && echo "$old" || echo "$new")
