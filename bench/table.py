@@ -1,6 +1,6 @@
 """Markdown table of ``mats-ros bench --json`` lines: throughput per instance family and planner.
 
-One row per (family, robots): per-seed throughput and the mean for each planner column, where a
+One row per (family, robots): per-seed throughput and the mean for each planner column (the best mean of the row in bold), where a
 family is the map name without its seed (``random-24-20-1`` -> ``random-24-20``; ``warehouse``
 stays). A planner column is the planner name plus its non-default options
 (``mats-lp time_budget_ms=10``).
@@ -45,6 +45,8 @@ def table(rows: list[dict]) -> str:
         cost[key][col].append(float(r["ms_per_decision"]))
     out = ["| instance | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for key in sorted(cells):
+        means = {col: statistics.fmean(v.values()) for col, v in cells[key].items() if v}
+        top = max(means.values())
         parts = []
         for col in columns:
             per_seed = cells[key].get(col)
@@ -52,10 +54,12 @@ def table(rows: list[dict]) -> str:
                 parts.append("not run")
                 continue
             seeds = " / ".join(f"{per_seed[s]:.3f}" for s in sorted(per_seed))
-            mean = statistics.fmean(per_seed.values())
             ms = statistics.median(cost[key][col])
             ms_text = f", {ms:.1f} ms" if ms >= 1.0 else ""
-            parts.append(f"**{mean:.3f}** ({seeds}; seeds {','.join(map(str, sorted(per_seed)))}{ms_text})")
+            mean = f"{means[col]:.3f}"
+            if means[col] == top:  # the best planner of the row (every tied one)
+                mean = f"**{mean}**"
+            parts.append(f"{mean} ({seeds}; seeds {','.join(map(str, sorted(per_seed)))}{ms_text})")
         out.append(f"| {key[0]} x{key[1]} | " + " | ".join(parts) + " |")
     return "\n".join(out)
 
