@@ -9,7 +9,7 @@ from mats_ros.core.maps import load_map
 from mats_ros.core.observation import Observation
 from mats_ros.core.world import LifelongWorld
 from mats_ros.eval.runner import planner_rng, run_episode
-from mats_ros.planning.evaluators import ShortestPathEvaluator
+from mats_ros.planning.evaluators import ShortestPathEvaluator, UniformEvaluator
 from mats_ros.planning.mats_lp import MatsLpPlanner, config_from_options
 from mats_ros.planning.mcts import MatsLpConfig
 from mats_ros.planning.protocol import act_all
@@ -108,3 +108,30 @@ def test_a_binding_fleet_time_budget_stops_every_tree_of_the_batch():
     acts = act_all(planners, world.observe())
     assert all(0 <= a < 5 for a in acts)
     assert all(1 <= p.last_result.expansions < 10**6 for p in planners)
+
+
+def test_cycle_breaking_samples_only_when_the_observation_recurs():
+    # Two robots face each other in an open room: the root visits spread over several moves.
+    grid = load_map("random-8-0-0")
+    o = Observation(0, 0, (3, 3), (3, 6), 0, (((3, 4), (3, 0)),), 5)
+    plain = MatsLpPlanner(grid, 0, MatsLpConfig(expansions=60), np.random.default_rng(0),
+                          evaluator=UniformEvaluator(0.0))
+    paper_move = plain.act(o)
+    assert [plain.act(o) for _ in range(5)] == [paper_move] * 5  # off: the paper's rule, always
+    breaker = MatsLpPlanner(grid, 0, MatsLpConfig(expansions=60, cycle_breaking=4), np.random.default_rng(0),
+                            evaluator=UniformEvaluator(0.0))
+    assert breaker.act(o) == paper_move and breaker.cycles_broken == 0  # first sight: the paper's rule
+    result = breaker.decide(o)
+    visited = set(result.joint_actions[result.visit_counts > 0, 0].tolist())
+    moves = [breaker.act(o) for _ in range(40)]  # the same observation again and again
+    assert breaker.cycles_broken == 40
+    assert set(moves) <= visited and len(set(moves)) > 1
+    # another observation is new again: the paper's rule
+    other = Observation(0, 1, (2, 3), (3, 6), 0, (((3, 4), (3, 0)),), 5)
+    assert breaker.act(other) == plain.act(other) and breaker.cycles_broken == 40
+
+
+def test_cycle_breaking_is_off_by_default_and_validated():
+    assert MatsLpConfig().cycle_breaking == 0
+    with pytest.raises(ValueError, match="cycle_breaking"):
+        MatsLpConfig(cycle_breaking=-1)

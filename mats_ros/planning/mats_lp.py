@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import time
 import weakref
+from collections import deque
 from dataclasses import fields, replace
 from typing import Any, Optional, Sequence, Union
 
 import numpy as np
 
+from ..core.actions import NUM_ACTIONS
 from ..core.distances import CostToGo
 from ..core.grid import GridMap
 from ..core.observation import Observation
@@ -96,6 +98,8 @@ class MatsLpPlanner:
         self._goal = None
         self.d_best: Optional[int] = None
         self.last_result: Optional[SearchResult] = None
+        self._recent: deque = deque(maxlen=max(config.cycle_breaking, 1))  # observations, for cycle_breaking
+        self.cycles_broken = 0  # moves sampled because the observation recurred
 
     def _model(self, observation: Observation) -> Imdp:
         if observation.obs_radius != self.config.obs_radius:
@@ -121,7 +125,21 @@ class MatsLpPlanner:
         return result
 
     def act(self, observation: Observation) -> int:
-        return self.decide(observation).action
+        return self._move(observation, self.decide(observation))
+
+    def _move(self, observation: Observation, result: SearchResult) -> int:
+        """The paper's move (``result.action``), unless ``cycle_breaking`` is on and this
+        observation recurs: then a draw from the root visits of this robot's actions."""
+        if not self.config.cycle_breaking:
+            return result.action
+        key = (observation.position, observation.goal, observation.others, self.d_best)
+        recurs = key in self._recent
+        self._recent.append(key)
+        if not recurs:
+            return result.action
+        visits = np.bincount(result.joint_actions[:, 0], weights=result.visit_counts, minlength=NUM_ACTIONS)
+        self.cycles_broken += 1
+        return int(self.rng.choice(NUM_ACTIONS, p=visits / visits.sum()))
 
     @classmethod
     def act_batch(cls, planners: Sequence["MatsLpPlanner"], observations: Sequence[Observation]) -> list[int]:
@@ -147,7 +165,7 @@ class MatsLpPlanner:
         results = run_lockstep(gens, first.evaluator, first.map_ctx)
         for p, r in zip(planners, results):
             p.last_result = r
-        return [r.action for r in results]
+        return [p._move(o, r) for p, o, r in zip(planners, observations, results)]
 
 
 # ----------------------------------------------------------------------------- config parsing

@@ -99,6 +99,11 @@ class MatsLpConfig:
         cache_entries: a persistent cache is emptied between decisions once it holds this many.
         tree: the search tree's implementation, ``auto`` (C when built, else Python), ``c`` or
             ``python``; both make the same decisions, bit for bit (:mod:`.puct_tree`).
+        cycle_breaking: not in the paper, off by default (0). With ``N > 0`` a planner whose
+            observation (and ``d_best``) equals one of its last ``N`` samples its move from the
+            root visits of its own actions instead of taking the most visited child: with the
+            CostTracer policy the search is deterministic, so a fleet state that recurs would
+            otherwise repeat for good (a livelock; see docs/BENCHMARKS.md, one-cell mazes).
     """
 
     expansions: int = 250
@@ -117,6 +122,7 @@ class MatsLpConfig:
     cache: str = "fleet"
     cache_entries: int = 200_000
     tree: str = "auto"
+    cycle_breaking: int = 0
 
     def __post_init__(self) -> None:
         def need(name: str, ok: bool, what: str) -> None:
@@ -147,6 +153,7 @@ class MatsLpConfig:
         need("cache", self.cache in CACHE_CHOICES, f"one of {CACHE_CHOICES}")
         need("cache_entries", is_int(self.cache_entries) and self.cache_entries >= 1, "an integer >= 1")
         need("tree", self.tree in TREE_CHOICES, f"one of {TREE_CHOICES}")
+        need("cycle_breaking", is_int(self.cycle_breaking) and self.cycle_breaking >= 0, "an integer >= 0")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "MatsLpConfig":
