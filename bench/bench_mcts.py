@@ -154,10 +154,10 @@ def bench_instance(name: str, n: int, args) -> dict:
 
 def tree_name(backend) -> str:
     try:
-        from mats_ros.planning.puct_tree import make_tree
+        from mats_ros.planning.puct_tree import c_tree_available
     except ImportError:  # a commit from before the tree module
         return "python (inline)"
-    return "c" if type(make_tree(1.0, 1.0, backend or "auto")).__name__ == "PuctTree" else "python"
+    return "python" if backend == "python" or not c_tree_available() else "c"
 
 
 def main() -> None:

@@ -1,7 +1,5 @@
 """The PUCT tree on its own: hand-computed statistics, and the C tree equal to the Python one."""
 
-import math
-
 import numpy as np
 import pytest
 
@@ -36,9 +34,8 @@ def test_statistics_of_a_two_level_tree_by_hand(backend):
     n, q, p = tree.stats(0)
     assert n == [0.0, 1.0, 0.0] and p == [0.2, 0.5, 0.3]
     assert q[1] == 1.0 + gamma * 4.0 / 1.0  # R + gamma * W / N = 3.0
-    # one value seen so far: q is raw (3.0); total = 1, so A = 2 * sqrt(2):
-    # child 1 scores A * 0.5 / 2 + 3.0, the best unvisited (child 2) A * 0.3
-    assert 2 * math.sqrt(2) * 0.25 + 3.0 > 2 * math.sqrt(2) * 0.3
+    # one value seen so far: q is raw (3.0); total = 1, so A = 2 * sqrt(2): child 1 scores
+    # A * 0.5 / 2 + 3.0 = 3.71, the best unvisited (child 2) A * 0.3 = 0.85
     assert tree.select() == (1, -1)  # through child 1 to node 1, which must be opened
     assert tree.open(1, [0.5, 0.5], [0, 1]) == 0
     assert tree.expand(-1.0, 2.0) == 2

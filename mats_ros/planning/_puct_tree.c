@@ -266,17 +266,6 @@ static PyObject *Tree_stats(Tree *t, PyObject *args) {
     return Py_BuildValue("(NNN)", n, q, p);
 }
 
-static PyObject *Tree_is_open(Tree *t, PyObject *args) {
-    Py_ssize_t node;
-    if (!PyArg_ParseTuple(args, "n", &node))
-        return NULL;
-    if (node < 0 || node >= t->nodes) {
-        PyErr_Format(PyExc_IndexError, "node %zd out of range", node);
-        return NULL;
-    }
-    return PyBool_FromLong(t->base[node] >= 0);
-}
-
 static int Tree_init(Tree *t, PyObject *args, PyObject *kwds) {
     static char *names[] = {"c_puct", "gamma", NULL};
     if (!PyArg_ParseTupleAndKeywords(args, kwds, "dd", names, &t->c_puct, &t->gamma))
@@ -309,7 +298,6 @@ static PyMethodDef Tree_methods[] = {
      "expand(reward, leaf_value) -> child node id: add the selected child, back up the value."},
     {"stats", (PyCFunction)Tree_stats, METH_VARARGS,
      "stats(node) -> (N, Q, P): visits, R + gamma * W / N and priors of an opened node's children."},
-    {"is_open", (PyCFunction)Tree_is_open, METH_VARARGS, "is_open(node) -> bool"},
     {NULL, NULL, 0, NULL},
 };
 

@@ -399,9 +399,7 @@ def search_coroutine(model: Imdp, config: MatsLpConfig, rng: np.random.Generator
         g = s_leaf[csid] if use_net else model.rollout_value(s_state[csid], rng, config.rollout_depth, gamma)
         expand(r, g)
 
-    if not tree.is_open(0):
-        open_node(0)
-    n_root, q_root, p_root = tree.stats(0)
+    n_root, q_root, p_root = tree.stats(0)  # open: the first expansion always runs
     nv = np.array(n_root)
     prior0 = np.array(p_root)
     order = np.lexsort((np.arange(len(nv)), -prior0, -nv))

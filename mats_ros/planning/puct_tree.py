@@ -67,9 +67,6 @@ class PyPuctTree:
     def nodes(self) -> int:
         return len(self._recs)
 
-    def is_open(self, node: int) -> bool:
-        return self._recs[node] is not None
-
     def _pick(self, rec: list, lo_q: float, inv: float) -> int:
         total, order, pos, _, _, qr, pri, vis, _, _, nc, u = rec
         a_coef = self.c_puct * math.sqrt(total + 1)
