@@ -114,10 +114,10 @@ def test_cycle_breaking_samples_only_when_the_observation_recurs():
     # Two robots face each other in an open room: the root visits spread over several moves.
     grid = load_map("random-8-0-0")
     o = Observation(0, 0, (3, 3), (3, 6), 0, (((3, 4), (3, 0)),), 5)
-    plain = MatsLpPlanner(grid, 0, MatsLpConfig(expansions=60), np.random.default_rng(0),
+    plain = MatsLpPlanner(grid, 0, MatsLpConfig(expansions=60, cycle_breaking=0), np.random.default_rng(0),
                           evaluator=UniformEvaluator(0.0))
     paper_move = plain.act(o)
-    assert [plain.act(o) for _ in range(5)] == [paper_move] * 5  # off: the paper's rule, always
+    assert [plain.act(o) for _ in range(5)] == [paper_move] * 5  # 0: the paper's rule, always
     breaker = MatsLpPlanner(grid, 0, MatsLpConfig(expansions=60, cycle_breaking=4), np.random.default_rng(0),
                             evaluator=UniformEvaluator(0.0))
     assert breaker.act(o) == paper_move and breaker.cycles_broken == 0  # first sight: the paper's rule
@@ -131,7 +131,22 @@ def test_cycle_breaking_samples_only_when_the_observation_recurs():
     assert breaker.act(other) == plain.act(other) and breaker.cycles_broken == 40
 
 
-def test_cycle_breaking_is_off_by_default_and_validated():
-    assert MatsLpConfig().cycle_breaking == 0
+def test_cycle_breaking_is_on_by_default_and_validated():
+    assert MatsLpConfig().cycle_breaking == 8
     with pytest.raises(ValueError, match="cycle_breaking"):
         MatsLpConfig(cycle_breaking=-1)
+
+
+def test_cycle_breaking_leaves_a_livelock_that_the_paper_rule_keeps():
+    # maze-11-1-4-loops20, 6 robots, the shipped CostTracer: with the paper's move rule the
+    # search is deterministic, and from step 20 the fleet alternates between two states for good.
+    grid = load_map("maze-11-1-4-loops20")
+    paper = run_episode(grid, 6, 4, "mats-lp", 64, {"cycle_breaking": 0}, record=True)
+    pos = paper.positions
+    assert all((pos[t] == pos[t - 2]).all() for t in range(24, 65))
+    assert (pos[-1] != pos[-2]).any()  # robots still move: a livelock, not a deadlock
+    assert paper.cycles_broken == 0
+    default = run_episode(grid, 6, 4, "mats-lp", 64, record=True)
+    assert default.cycles_broken > 0
+    assert not all((default.positions[t] == default.positions[t - 2]).all() for t in range(24, 65))
+    assert default.goals_reached > paper.goals_reached

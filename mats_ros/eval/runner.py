@@ -37,10 +37,14 @@ class EpisodeResult:
     ms_per_decision: float
     wall_s: float
     positions: Optional[np.ndarray] = field(default=None, repr=False)
+    cycles_broken: Optional[int] = None  # moves drawn by MATS-LP's cycle breaking, fleet total
 
     def summary(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in ("map", "agents", "seed", "steps", "planner", "throughput",
-                                              "goals_reached", "ms_per_decision", "wall_s")}
+        out = {k: getattr(self, k) for k in ("map", "agents", "seed", "steps", "planner", "throughput",
+                                             "goals_reached", "ms_per_decision", "wall_s")}
+        if self.cycles_broken is not None:
+            out["cycles_broken"] = self.cycles_broken
+        return out
 
 
 def run_episode(grid: GridMap, agents: int, seed: int, planner: str, steps: int = 512,
@@ -70,6 +74,8 @@ def run_episode(grid: GridMap, agents: int, seed: int, planner: str, steps: int 
         if progress is not None:
             progress(world.t, steps, world)
     wall = time.perf_counter() - wall0
+    broken = [p.cycles_broken for p in planners if hasattr(p, "cycles_broken")]
     return EpisodeResult(grid.name, agents, seed, steps, planner, world.throughput, world.total_reached,
                          1000.0 * cpu / (steps * agents), wall,
-                         np.stack(trajectory) if record else None)
+                         np.stack(trajectory) if record else None,
+                         sum(broken) if broken else None)

@@ -99,11 +99,13 @@ class MatsLpConfig:
         cache_entries: a persistent cache is emptied between decisions once it holds this many.
         tree: the search tree's implementation, ``auto`` (C when built, else Python), ``c`` or
             ``python``; both make the same decisions, bit for bit (:mod:`.puct_tree`).
-        cycle_breaking: not in the paper, off by default (0). With ``N > 0`` a planner whose
-            observation (and ``d_best``) equals one of its last ``N`` samples its move from the
-            root visits of its own actions instead of taking the most visited child: with the
-            CostTracer policy the search is deterministic, so a fleet state that recurs would
-            otherwise repeat for good (a livelock; see docs/BENCHMARKS.md, one-cell mazes).
+        cycle_breaking: not in the paper (``0`` is the paper's move rule); default 8. With
+            ``N > 0`` a planner whose observation (and ``d_best``) equals one of its last ``N``
+            samples its move from the root visits of its own actions instead of taking the most
+            visited child: with the CostTracer policy the search is deterministic, so a fleet
+            state that recurs would otherwise repeat for good (a livelock; see
+            docs/BENCHMARKS.md, one-cell mazes). A first sight of an observation always gets
+            the paper's move.
     """
 
     expansions: int = 250
@@ -122,7 +124,7 @@ class MatsLpConfig:
     cache: str = "fleet"
     cache_entries: int = 200_000
     tree: str = "auto"
-    cycle_breaking: int = 0
+    cycle_breaking: int = 8
 
     def __post_init__(self) -> None:
         def need(name: str, ok: bool, what: str) -> None:
