@@ -1,7 +1,9 @@
 """The ``mats-lp`` planners: one robot's IMDP + multi-agent neural MCTS, observation -> move.
 
 Registered names:
-- ``mats-lp``: the paper's planner (CostTracer priors and values, ``K = 3``, 250 expansions).
+- ``mats-lp``: the paper's planner (CostTracer priors and values, ``K = 3``, 250 expansions),
+  with one addition to its move rule, cycle breaking (``cycle_breaking = 8``; ``0`` is the
+  paper's rule): a robot whose observation recurs draws its move from its root visits.
 - ``mats-lp-random-policy``: ablation, uniform priors, random moves for the non-branching
   robots and random-rollout values instead of the network.
 - ``mats-lp-no-proximal``: ablation, ``K = 1`` (only the planning robot branches).
@@ -12,7 +14,9 @@ Config keys (CLI ``--planner-config`` / ROS parameters): every :class:`MatsLpCon
 (``"250"``, ``"0.6"``, ``"true"``, ``"none"``), so CLI values can be passed as they come.
 
 Memory: the planner keeps its own ``d_best`` (the smallest distance to the current goal since it
-was assigned), reset when ``observation.goal_index`` changes. Nothing else survives a step.
+was assigned), reset when ``observation.goal_index`` changes, and for cycle breaking its last
+``cycle_breaking`` observations (own cell and goal, the seen robots' cells and goals,
+``d_best``). Nothing else survives a step.
 """
 
 from __future__ import annotations

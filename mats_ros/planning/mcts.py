@@ -26,7 +26,8 @@ states (evaluations, transitions, the joint actions of each node's children).
   finished robot's worth does not decay as the tree deepens below it).
 - Backup: ``G <- R + gamma * G`` along the path, ``W += G``, ``N += 1``.
 - Move: the planning robot's part of the most visited root child (ties: higher prior, then
-  lowest index).
+  lowest index); the planner (:mod:`.mats_lp`) may instead draw from the root visits when its
+  observation recurs (``cycle_breaking``).
 
 Speed. All robots of a new node are evaluated in one call, and evaluations are cached by the
 robot's local situation (what its features depend on: cell, goal, clipped ``d_best``, robots in
@@ -71,7 +72,7 @@ CACHE_CHOICES = ("off", "decision", "robot", "fleet")
 
 @dataclass(frozen=True)
 class MatsLpConfig:
-    """Every parameter of MATS-LP, with the paper's defaults.
+    """Every parameter of MATS-LP, with the paper's defaults (``cycle_breaking``, not in the paper, excepted).
 
     Attributes:
         expansions: new tree nodes per decision (paper: 250); with a time budget, the cap.
