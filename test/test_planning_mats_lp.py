@@ -137,16 +137,20 @@ def test_cycle_breaking_is_on_by_default_and_validated():
         MatsLpConfig(cycle_breaking=-1)
 
 
+def alternates(positions, start):
+    """True when the fleet's cells (``[T+1, N, 2]``) repeat with period 2 from step ``start`` on."""
+    return all((positions[t] == positions[t - 2]).all() for t in range(start, len(positions)))
+
+
 def test_cycle_breaking_leaves_a_livelock_that_the_paper_rule_keeps():
     # maze-11-1-4-loops20, 6 robots, the shipped CostTracer: with the paper's move rule the
     # search is deterministic, and from step 20 the fleet alternates between two states for good.
     grid = load_map("maze-11-1-4-loops20")
     paper = run_episode(grid, 6, 4, "mats-lp", 64, {"cycle_breaking": 0}, record=True)
-    pos = paper.positions
-    assert all((pos[t] == pos[t - 2]).all() for t in range(24, 65))
-    assert (pos[-1] != pos[-2]).any()  # robots still move: a livelock, not a deadlock
+    assert alternates(paper.positions, 24)
+    assert (paper.positions[-1] != paper.positions[-2]).any()  # robots still move: a livelock, not a deadlock
     assert paper.cycles_broken == 0
     default = run_episode(grid, 6, 4, "mats-lp", 64, record=True)
     assert default.cycles_broken > 0
-    assert not all((default.positions[t] == default.positions[t - 2]).all() for t in range(24, 65))
+    assert not alternates(default.positions, 24)
     assert default.goals_reached > paper.goals_reached
