@@ -47,8 +47,11 @@ def cpu_s(pid: int) -> float:
 
 
 def bench(robots: int, steps: int, planner: str, map_name: str, processes: int | None,
-          deadline_s: float = 0.0, timeout_s: float = 3600.0, seed: int = 0) -> dict:
-    sc = Scenario(map=map_name, robots=robots, seed=seed, steps=steps, deadline_s=deadline_s, planner=planner)
+          deadline_s: float = 0.0, timeout_s: float = 3600.0, seed: int = 0,
+          planner_config: dict | None = None) -> dict:
+    planner_config = dict(planner_config or {})
+    sc = Scenario(map=map_name, robots=robots, seed=seed, steps=steps, deadline_s=deadline_s, planner=planner,
+                  planner_config=planner_config)
     procs = processes or default_processes(robots)
     run = FleetRun(sc)
     t_start = time.monotonic()
@@ -88,7 +91,8 @@ def bench(robots: int, steps: int, planner: str, map_name: str, processes: int |
     budget = final["budget_ms"]["median"] if final["budget_ms"]["count"] else None
     return {
         "command": f"mats-ros fleet --map {map_name} --robots {robots} --planner {planner} --steps {steps} "
-                   f"--seed {seed} --deadline {deadline_s:g} --processes {procs}",
+                   f"--seed {seed} --deadline {deadline_s:g} --processes {procs}"
+                   + (f" --planner-config '{json.dumps(planner_config, sort_keys=True)}'" if planner_config else ""),
         "robots": robots, "steps": steps, "seed": seed, "deadline_s": deadline_s, "planner_processes": procs,
         "cores": usable_cores(), "budget_ms_per_robot_median": budget,
         "expansions_median": final["expansions"]["median"], "expansions_mean": final["expansions"]["mean"],
@@ -103,17 +107,21 @@ def bench(robots: int, steps: int, planner: str, map_name: str, processes: int |
         "decision_ms_median": final["decision_ms"]["median"],
         "throughput": final["throughput"], "missed_moves": final["missed_moves"],
         "total_wall_s": round(total_wall, 2),
+        "planner_config": planner_config,
         **in_process_baseline(robots, steps, planner, map_name, final["throughput"], seed,
-                              budget if deadline_s > 0 else None),
+                              budget if deadline_s > 0 else None, planner_config),
     }
 
 
 def in_process_baseline(robots: int, steps: int, planner: str, map_name: str, fleet_throughput: float,
-                        seed: int, budget_ms: float | None) -> dict:
+                        seed: int, budget_ms: float | None, planner_config: dict | None = None) -> dict:
     """The same episode in one process (mats_ros.eval.runner), timed right after the fleet run
     so machine load hits both alike. ``budget_ms``: run the anytime search with that budget per
-    robot-step (the fleet's), else the same fixed search (then the throughput must be equal)."""
-    config = {} if budget_ms is None else {"time_budget_ms": budget_ms}
+    robot-step (the fleet's), else the same fixed search (then the throughput must be equal).
+    ``planner_config``: the fleet's planner options, used here too."""
+    config = dict(planner_config or {})
+    if budget_ms is not None:
+        config["time_budget_ms"] = budget_ms
     t0, c0 = time.perf_counter(), time.process_time()
     result = run_episode(load_map(map_name), robots, seed, planner, steps, planner_config=config)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -134,12 +142,15 @@ def main() -> None:
     ap.add_argument("--processes", type=int, help="planner processes (default: as mats-ros fleet picks)")
     ap.add_argument("--deadline", type=float, default=0.0, help="the world's step deadline in s (0 = wait for all)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--planner-config", type=json.loads, default={}, metavar="JSON",
+                    help="planner options as a JSON object, for the fleet and the in-process baseline")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--out", help="append each row as one JSON line to this file as soon as it is measured")
     args = ap.parse_args()
     rows = []
     for n in args.robots:
-        rows.append(bench(n, args.steps, args.planner, args.map, args.processes, args.deadline, seed=args.seed))
+        rows.append(bench(n, args.steps, args.planner, args.map, args.processes, args.deadline, seed=args.seed,
+                          planner_config=args.planner_config))
         rows[-1]["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
         if args.out:
             with open(args.out, "a") as f:

@@ -1,5 +1,7 @@
 """The mats-lp planners: registry, memory, config keys, lockstep batching, determinism."""
 
+import time
+
 import numpy as np
 import pytest
 
@@ -145,12 +147,31 @@ def test_a_search_smaller_than_prior_below_draws_its_move_from_the_network_polic
                          np.random.default_rng(1), evaluator=UniformEvaluator(0.0))
     moves = [flat.act(o) for _ in range(200)]
     assert set(moves) == set(range(5)) and max(moves.count(a) for a in range(5)) < 70  # ~40 each
-    # at or above prior_below expansions, and by default (0), the paper's most-visited rule
+    # at or above prior_below expansions, and by default for a fixed-expansion search, the
+    # paper's most-visited rule
     paper = MatsLpPlanner(grid, 0, MatsLpConfig(expansions=2, cycle_breaking=0), np.random.default_rng(1),
                           evaluator=UniformEvaluator(0.0))
-    assert len({paper.act(o) for _ in range(20)}) == 1 and MatsLpConfig().prior_below == 0
+    assert len({paper.act(o) for _ in range(20)}) == 1
     with pytest.raises(ValueError, match="prior_below"):
         MatsLpConfig(prior_below=-1)
+
+
+def test_a_timed_search_draws_from_the_policy_below_32_expansions_by_default():
+    cfg = MatsLpConfig()
+    assert cfg.prior_below is None and cfg.prior_threshold(timed=True) == 32 and cfg.prior_threshold(timed=False) == 0
+    assert MatsLpConfig(prior_below=0).prior_threshold(timed=True) == 0
+    grid = load_map("random-8-0-0")
+    o = Observation(0, 0, (3, 3), (3, 6), 0, (), 5)
+    # a timed search capped at 2 expansions (the budget never binds): the policy's draw
+    timed = MatsLpPlanner(grid, 0, MatsLpConfig(expansions=2, time_budget_ms=1e6, cycle_breaking=0),
+                          np.random.default_rng(1), evaluator=UniformEvaluator(0.0))
+    assert len({timed.act(o) for _ in range(40)}) > 1
+    # lockstep with a step deadline far away: timed too
+    planners = [MatsLpPlanner(grid, 0, MatsLpConfig(expansions=2, cycle_breaking=0), np.random.default_rng(1),
+                              evaluator=UniformEvaluator(0.0))]
+    far = time.perf_counter() + 1e6
+    assert len({MatsLpPlanner.act_batch(planners, [o], deadline=far)[0] for _ in range(40)}) > 1
+    assert len({MatsLpPlanner.act_batch(planners, [o])[0] for _ in range(20)}) == 1
 
 
 def test_cycle_breaking_is_on_by_default_and_validated():

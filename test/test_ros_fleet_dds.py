@@ -383,8 +383,9 @@ def test_every_hostile_payload_is_rejected_for_its_stated_reason_offline():
         assert getattr(verdict, "reason", None) == reason, (reason, text[:80], verdict)
         reasons.add(reason)
     assert c.answered == 0
-    # bad_auth needs the run key: test_ros_hostile.py and test_ros_wiring_offline.py
-    assert reasons == set(MOVE_REASONS) - {"duplicate_move", "late_move", "bad_auth"}
+    # bad_auth needs the run key: test_ros_hostile.py and test_ros_wiring_offline.py; bad_encoding is
+    # a property of the serialised bytes: test_ros_hostile_decoders.py
+    assert reasons == set(MOVE_REASONS) - {"duplicate_move", "late_move", "bad_auth", "bad_encoding"}
 
 
 # ----------------------------------------------------------------------------- ros2-run style single nodes

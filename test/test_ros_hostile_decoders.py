@@ -102,6 +102,34 @@ def test_arbitrary_bytes_never_raise(raw):
 
 
 @SETTINGS
+@given(st.one_of(st.binary(max_size=64), st.builds(lambda head, body: head + body,
+                                                   st.sampled_from([b"\x00\x01\x00\x00", b"\x00\x00\x00\x00"]),
+                                                   st.binary(max_size=64))))
+def test_arbitrary_serialised_bytes_give_text_or_a_listed_rejection(raw):
+    out = codecs.string_from_cdr(raw, "move")
+    assert isinstance(out, str) or (isinstance(out, Rejection) and out.reason in REASONS)
+    if isinstance(out, str):
+        check_decoded_types(out)
+
+
+@SETTINGS
+@given(any_text.filter(lambda t: "\x00" not in t))
+def test_string_from_cdr_reads_what_rclpy_serialises(text):
+    from rclpy.serialization import serialize_message  # imports without a running ROS graph
+    from std_msgs.msg import String
+
+    raw = serialize_message(String(data=text.encode("utf-8", "replace").decode("utf-8")))
+    assert codecs.string_from_cdr(raw, "move") == text.encode("utf-8", "replace").decode("utf-8")
+
+
+def test_an_oversized_serialised_move_is_refused_by_its_length_alone():
+    big = memoryview(bytes(16 * 1024 + 64))  # not even valid CDR: the length decides first
+    out = codecs.string_from_cdr(big, "move")
+    assert isinstance(out, Rejection) and out.reason == "oversize"
+    assert codecs.string_from_cdr("text", "move").reason == "wrong_type"
+
+
+@SETTINGS
 @given(any_text)
 def test_arbitrary_text_never_raises(text):
     check_decoded_types(text)

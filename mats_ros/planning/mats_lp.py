@@ -125,12 +125,13 @@ class MatsLpPlanner:
         return result
 
     def act(self, observation: Observation) -> int:
-        return self._move(observation, self.decide(observation))
+        return self._move(observation, self.decide(observation), self.config.time_budget_ms is not None)
 
-    def _move(self, observation: Observation, result: SearchResult) -> int:
-        """The paper's move (``result.action``), unless ``cycle_breaking`` is on and this
+    def _move(self, observation: Observation, result: SearchResult, timed: bool) -> int:
+        """The paper's move (``result.action``), unless the search was too small to rank moves
+        (``prior_below``; ``timed``: it ran under a clock) or ``cycle_breaking`` is on and this
         observation recurs: then a draw from the root visits of this robot's actions."""
-        if result.expansions < self.config.prior_below:
+        if result.expansions < self.config.prior_threshold(timed):
             return self._prior_move(result)
         if not self.config.cycle_breaking:
             return result.action
@@ -183,7 +184,7 @@ class MatsLpPlanner:
         results = run_lockstep(gens, first.evaluator, first.map_ctx)
         for p, r in zip(planners, results):
             p.last_result = r
-        return [p._move(o, r) for p, o, r in zip(planners, observations, results)]
+        return [p._move(o, r, end is not None) for p, o, r in zip(planners, observations, results)]
 
     @staticmethod
     def _one_by_one(planners: Sequence["MatsLpPlanner"], observations: Sequence[Observation],
@@ -196,7 +197,7 @@ class MatsLpPlanner:
             share = now + max(0.0, deadline - now) / (len(planners) - k)
             gen = search_coroutine(p._model(o), p.config, p.rng, None, p._decision_cache(), share)
             p.last_result = run_lockstep([gen], p.evaluator, p.map_ctx)[0]
-            moves.append(p._move(o, p.last_result))
+            moves.append(p._move(o, p.last_result, True))
         return moves
 
 

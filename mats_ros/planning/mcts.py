@@ -70,6 +70,8 @@ from .search_states import Children, SituationCache, StateTable, children_of
 VALUE_COMBINE_CHOICES = ("mean", "sum")
 POLICY_CHOICES = ("cost-tracer", "random")
 CACHE_CHOICES = ("off", "decision", "robot", "fleet")
+#: ``MatsLpConfig.prior_below`` of a timed (anytime) search unless set.
+TIMED_PRIOR_BELOW = 32
 
 
 @dataclass(frozen=True)
@@ -109,12 +111,14 @@ class MatsLpConfig:
             state that recurs would otherwise repeat for good (a livelock; see
             docs/benchmark_history.md, one-cell mazes). A first sight of an observation always gets
             the paper's move.
-        prior_below: not in the paper; default 0 (off). A search that made fewer than this many
-            expansions (the anytime mode under a tight deadline) draws the move from the
-            network's policy for this robot (the root prior, unmixed and marginalised) instead
-            of taking the most visited child, which a tree that small barely ranks (measured:
-            warehouse x128, 512 steps, 6 expansions: 0.865 with the paper's rule, 1.340 with
-            ``prior_below=32``; docs/BENCHMARKS.md).
+        prior_below: not in the paper. A search that made fewer than this many expansions
+            draws the move from the network's policy for this robot (the root prior, unmixed and
+            marginalised) instead of taking the most visited child, which a tree that small
+            barely ranks. ``None`` (default): :data:`TIMED_PRIOR_BELOW` for a timed search (a
+            ``time_budget_ms`` or a step deadline: the anytime mode, whose tree a tight deadline
+            keeps small) and 0 (the paper's rule) for a fixed-expansion search, whose size the
+            user chose. Measured: warehouse x128, 512 steps, 6 expansions: 0.865 with the paper's
+            rule, 1.340 with 32 (docs/BENCHMARKS.md).
     """
 
     expansions: int = 250
@@ -134,7 +138,7 @@ class MatsLpConfig:
     cache_entries: int = 200_000
     tree: str = "auto"
     cycle_breaking: int = 8
-    prior_below: int = 0
+    prior_below: Optional[int] = None
 
     def __post_init__(self) -> None:
         def need(name: str, ok: bool, what: str) -> None:
@@ -166,7 +170,14 @@ class MatsLpConfig:
         need("cache_entries", is_int(self.cache_entries) and self.cache_entries >= 1, "an integer >= 1")
         need("tree", self.tree in TREE_CHOICES, f"one of {TREE_CHOICES}")
         need("cycle_breaking", is_int(self.cycle_breaking) and self.cycle_breaking >= 0, "an integer >= 0")
-        need("prior_below", is_int(self.prior_below) and self.prior_below >= 0, "an integer >= 0")
+        need("prior_below", self.prior_below is None or (is_int(self.prior_below) and self.prior_below >= 0),
+             "None or an integer >= 0")
+
+    def prior_threshold(self, timed: bool) -> int:
+        """The ``prior_below`` in force for a search that was (``timed``) or was not under a clock."""
+        if self.prior_below is not None:
+            return int(self.prior_below)
+        return TIMED_PRIOR_BELOW if timed else 0
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "MatsLpConfig":

@@ -9,7 +9,9 @@ parsing). ``str(rejection)`` is ASCII and bounded (:func:`safe_text`), so loggin
 
 Reasons (the keys of the ``rejected`` counts in ``/fleet/metrics``):
 
-- ``oversize``         payload longer than the kind's byte limit
+- ``oversize``         payload longer than the kind's byte limit (for a move, checked on the
+  serialised bytes before anything is copied out of them: :func:`string_from_cdr`)
+- ``bad_encoding``     serialised bytes that are not a well-formed ``std_msgs/String`` (CDR, UTF-8)
 - ``malformed_json``   not JSON (NaN/Infinity count as not JSON), or nested too deeply
 - ``not_an_object``    valid JSON, but not an object
 - ``wrong_schema``     ``schema`` missing or not this topic's kind
@@ -50,7 +52,7 @@ from .schemas import SCHEMA_PREFIX, SCHEMA_VERSIONS, validator
 
 #: The reasons a payload on ``robot_<i>/move`` can get from the codecs and the world's step collector.
 MOVE_REASONS = (
-    "oversize", "malformed_json", "not_an_object", "wrong_schema", "wrong_version", "missing_field",
+    "oversize", "bad_encoding", "malformed_json", "not_an_object", "wrong_schema", "wrong_version", "missing_field",
     "unexpected_field", "wrong_type", "out_of_range", "non_finite", "illegal_action", "bad_auth", "unknown_robot",
     "wrong_robot", "stale_step", "late_move", "future_step", "duplicate_move",
 )
@@ -61,6 +63,11 @@ REASONS = MOVE_REASONS + (
 
 #: Byte limits per payload kind (an observation lists at most (2R+1)^2 - 1 robots).
 MAX_BYTES = {"move": 4096, "goal_assignment": 4096, "observation": 1 << 20, "fleet_metrics": 1 << 20}
+
+#: A serialised ``std_msgs/String``: 4-byte encapsulation header, uint32 length (with the NUL),
+#: the UTF-8 bytes, NUL, up to 3 bytes of padding.
+_CDR_OVERHEAD = 4 + 4 + 1 + 3
+_CDR_LE, _CDR_BE = b"\x00\x01", b"\x00\x00"
 
 #: Integers must lie in the signed 64-bit range (numpy and the C search use int64).
 INT_MIN, INT_MAX = -(1 << 63), (1 << 63) - 1
@@ -153,6 +160,28 @@ def _decode_checked(kind: str, text: Any, key: Optional[bytes], robot: Optional[
     if robot is not None and data["robot"] != robot:
         return Rejection("wrong_robot", "robot", f"{what} for robot {data['robot']} on robot {robot}'s topic")
     return data
+
+
+def string_from_cdr(raw: Any, kind: str) -> Union[str, Rejection]:
+    """The text of a serialised ``std_msgs/String`` (what a ``raw=True`` subscription gets), or
+    a :class:`Rejection`. The size is checked against ``MAX_BYTES[kind]`` first, so an oversized
+    sample costs no copy and no decoding (the bound is 4 UTF-8 bytes a character, so nothing
+    :func:`decode` would accept is refused here); total like :func:`decode`."""
+    if not isinstance(raw, (bytes, bytearray, memoryview)):
+        return Rejection("wrong_type", "", f"serialised payload is {type(raw).__name__}, not bytes")
+    if len(raw) > 4 * MAX_BYTES[kind] + _CDR_OVERHEAD:
+        return Rejection("oversize", "", f"{len(raw)} serialised bytes, the limit for {kind} is "
+                                         f"{MAX_BYTES[kind]} characters")
+    raw = bytes(raw)
+    if len(raw) < 9 or raw[:2] not in (_CDR_LE, _CDR_BE):
+        return Rejection("bad_encoding", "", f"not a CDR std_msgs/String ({len(raw)} bytes)")
+    n = int.from_bytes(raw[4:8], "little" if raw[:2] == _CDR_LE else "big")
+    if n < 1 or 8 + n > len(raw) or raw[7 + n] != 0:
+        return Rejection("bad_encoding", "", f"string length {n} does not fit {len(raw)} bytes")
+    try:
+        return raw[8:7 + n].decode("utf-8")
+    except UnicodeDecodeError as exc:
+        return Rejection("bad_encoding", "", f"not UTF-8 at byte {exc.start}")
 
 
 def decode(kind: str, text: Any) -> Union[dict[str, Any], Rejection]:

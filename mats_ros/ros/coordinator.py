@@ -100,7 +100,9 @@ class FleetCoordinator:
         return Outbox(s.step, goals, observations)
 
     def offer(self, topic_robot: int, text, now: float) -> Union[Move, Rejection]:
-        verdict = self.collector.offer(topic_robot, text, now)
+        """A payload on ``robot_<topic_robot>/move`` (its text, or the Rejection its bytes got
+        already, e.g. from :func:`~mats_ros.ros.codecs.string_from_cdr`); rejections are counted."""
+        verdict = text if isinstance(text, Rejection) else self.collector.offer(topic_robot, text, now)
         if isinstance(verdict, Rejection):
             self.metrics.reject(verdict)
         return verdict

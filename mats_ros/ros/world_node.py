@@ -28,7 +28,7 @@ from ..core.maps import load_map
 from . import map_codec, qos, topics
 from ..core.rules import InvariantViolation
 from .auth import parse_key
-from .codecs import Rejection
+from .codecs import Rejection, string_from_cdr
 from .coordinator import FleetCoordinator
 from .fleet_adapter import adapter_frame, make_adapter
 from .writer_watch import WriterWatch, fleet_topics
@@ -98,7 +98,8 @@ class WorldSimulator(Node):
         self.obs_pubs = [self.create_publisher(String, topics.robot_topic(i, "observation"), qos.LATCHED) for i in range(n)]
         self.goal_pubs = [self.create_publisher(String, topics.robot_topic(i, "goal"), qos.LATCHED) for i in range(n)]
         self.move_subs = [self.create_subscription(String, topics.robot_topic(i, "move"),
-                                                   lambda msg, i=i: self._on_move(i, msg), qos.MOVE_READER)
+                                                   lambda raw, i=i: self._on_move(i, raw), qos.MOVE_READER,
+                                                   raw=True)
                           for i in range(n)]
         self.map_pub.publish(map_msg)
         # --- viz (issue 17): observer topics /fleet/robots and /fleet/state, step 0 now
@@ -166,8 +167,9 @@ class WorldSimulator(Node):
         if self._deadline_timer is not None and deadline_s is None:
             self._deadline_timer.reset()
 
-    def _on_move(self, robot: int, msg: String) -> None:
-        verdict = self.coordinator.offer(robot, msg.data, time.monotonic())
+    def _on_move(self, robot: int, raw: bytes) -> None:
+        # raw: the serialised String, so an oversized sample is rejected by its length, uncopied
+        verdict = self.coordinator.offer(robot, string_from_cdr(raw, "move"), time.monotonic())
         if isinstance(verdict, Rejection):
             self.get_logger().warning(f"rejected a payload on {topics.robot_topic(robot, 'move')}: {verdict}")
         elif self.coordinator.collector.complete:
