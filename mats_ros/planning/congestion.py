@@ -251,6 +251,32 @@ class CongestionPaths:
         out.reverse()
         return out
 
+    def static_step_ahead(self, start: Cell, goal: Cell, steps: int) -> Cell:
+        """The cell ``steps`` moves along a least static-cost path from ``start`` to ``goal``
+        (the goal if the path is shorter; ``start`` if the goal cannot be reached).
+
+        Walks down the cached static-cost field of ``goal`` (no search: ``O(steps)``): each move
+        enters the neighbour ``v`` with the least ``static[v] + heuristic[v]`` (ties: the
+        smaller flat cell id), which is an optimal path's next cell.
+        """
+        _, hflat = self._field(goal)
+        w = self.grid.width
+        u = start[0] * w + start[1]
+        g_flat = goal[0] * w + goal[1]
+        if hflat[u] == UNREACHABLE_COST:
+            return (int(start[0]), int(start[1]))
+        cost, nbrs = self._static_flat, self._neighbours
+        for _ in range(steps):
+            if u == g_flat:
+                break
+            best, best_val = -1, UNREACHABLE_COST
+            for v in nbrs[u]:
+                val = cost[v] + hflat[v]
+                if val < best_val:
+                    best, best_val = v, val
+            u = best
+        return (u // w, u % w)
+
     def path_cost(self, path: Sequence[Cell], dynamic: np.ndarray | None = None,
                   dynamic_weight: float = 1.0) -> float:
         """Sum of the entry costs of ``path[1:]`` (static plus weighted dynamic)."""

@@ -25,6 +25,16 @@ goal); the network is not asked about it again. Then, by ``on_goal``:
 - ``"continue"``: it keeps its old goal and goes on being simulated by the policy (it earns
   nothing more: ``d_best`` is 0); the network is asked about it as about anyone.
 
+Guidance (optional, :class:`Imdp` ``subgoals``): a robot may be steered toward a *subgoal* (a
+cell on a congestion-aware path, :mod:`.congestion`) instead of its goal. Its cost channel then
+points at the subgoal; by ``progress`` either its reward and ``d_best`` are measured on the
+subgoal distance too (``"subgoal"``: reaching a subgoal that is not its goal does not take it
+out of play, it just earns no more) or stay on its goal distance (``"goal"``). The centre cell's
+progress signal keeps measuring how long the robot has made no progress toward its goal: its
+key's ``d_best'`` is shifted so that ``d_now' - d_best'`` = ``d_now - d_best`` (+ the planner's
+own stagnation toward its goal at the root, with ``"subgoal"``). Without subgoals every number
+is the paper's.
+
 States are small tuples of flat cell ids on the map padded by ``R`` blocked cells
 (``id = (row + R) * (W + 2R) + col + R``), cheap to hash and copy.
 """
@@ -44,6 +54,8 @@ from ..policy.features import DEFAULT_NORMALISATION, check_normalisation, cost_c
 from .fast_rules import step_cells
 
 ON_GOAL_CHOICES = ("vanish", "freeze", "continue")
+#: what a guided robot's reward measures (see the module docstring)
+PROGRESS_CHOICES = ("subgoal", "goal")
 
 #: A robot's local situation, everything its CostTracer features depend on:
 #: ``(centre_row, centre_col, goal_row, goal_col, d_best, occupied)`` where ``occupied`` is the
@@ -207,12 +219,23 @@ class Imdp:
         d_best_self: the planning robot's best distance to its goal so far.
         reward: ``r``, per robot that gets strictly closer than its best.
         on_goal: ``"vanish"``, ``"freeze"`` or ``"continue"`` (module docstring).
+        subgoals: optional, per robot (IMDP order) the cell its features point at instead of its
+            goal, or ``None`` (its goal); a subgoal equal to the goal counts as ``None``.
+        progress: with subgoals, what the reward and ``d_best`` of a guided robot measure:
+            ``"subgoal"`` (the subgoal distance; the planner's stagnation toward its goal,
+            ``d_now - d_best_self``, stays in its progress signal) or ``"goal"`` (the goal
+            distance, as without guidance).
     """
 
     def __init__(self, ctx: MapContext, robots: Sequence[tuple[Cell, Cell]], d_best_self: int,
-                 reward: float = 0.1, on_goal: str = "vanish"):
+                 reward: float = 0.1, on_goal: str = "vanish",
+                 subgoals: Sequence[Cell | None] | None = None, progress: str = "subgoal"):
         if on_goal not in ON_GOAL_CHOICES:
             raise ValueError(f"on_goal must be one of {ON_GOAL_CHOICES}, got {on_goal!r}")
+        if progress not in PROGRESS_CHOICES:
+            raise ValueError(f"progress must be one of {PROGRESS_CHOICES}, got {progress!r}")
+        if subgoals is not None and len(subgoals) != len(robots):
+            raise ValueError(f"subgoals must have one entry per robot ({len(robots)}), got {len(subgoals)}")
         self.ctx = ctx
         self.n = len(robots)
         self.goals = tuple((int(g[0]), int(g[1])) for _, g in robots)
@@ -221,6 +244,28 @@ class Imdp:
         cells = tuple(ctx.flat(p) for p, _ in robots)
         d_now = [self.dist[u][cells[u]] for u in range(self.n)]
         d_best = [min(int(d_best_self), d_now[0])] + d_now[1:]
+        #: what each robot's features point at (its goal unless guided): cells, flat ids, fields
+        self.feature_goals = self.goals
+        self.feature_flat = self.goal_flat
+        self.feature_dist = self.dist
+        #: per robot: reaching distance 0 on ``dist`` takes it out of play (a goal, not a subgoal)
+        self.final = (True,) * self.n
+        #: per robot: steps without progress toward its goal that its progress signal adds
+        self.stagnation = (0,) * self.n
+        self.guided = False
+        sub = [None if s is None or (int(s[0]), int(s[1])) == g else (int(s[0]), int(s[1]))
+               for s, g in zip(subgoals or [None] * self.n, self.goals)]
+        if any(s is not None for s in sub):
+            self.guided = True
+            self.feature_goals = tuple(g if s is None else s for s, g in zip(sub, self.goals))
+            self.feature_flat = tuple(ctx.flat(g) for g in self.feature_goals)
+            self.feature_dist = [ctx.padded_field(g) for g in self.feature_goals]
+            if progress == "subgoal":
+                stuck = d_now[0] - d_best[0]
+                self.dist = self.feature_dist
+                self.final = tuple(s is None for s in sub)
+                self.stagnation = tuple(stuck if (u == 0 and sub[0] is not None) else 0 for u in range(self.n))
+                d_best = [d_best[u] if sub[u] is None else self.dist[u][cells[u]] for u in range(self.n)]
         # A goal can be drawn onto the cell a robot stands on (POGEMA's marked-map quirk); the
         # world counts it once the robot stays, so staying must earn the reward here too.
         d_best = [max(d, 1) for d in d_best]
@@ -257,6 +302,7 @@ class Imdp:
         d_best = list(state.d_best)
         gained = 0
         newly = ()
+        final = self.final
         for u in range(self.n):
             if frozen[u]:
                 continue
@@ -264,7 +310,7 @@ class Imdp:
             if d < d_best[u]:
                 gained += 1
                 d_best[u] = d
-                if d == 0 and self.freeze:
+                if d == 0 and self.freeze and final[u]:
                     newly += (u,)
         if newly:
             fz = list(frozen)
@@ -293,6 +339,8 @@ class Imdp:
         else:
             present = sorted(cells)
         near, origin = self.ctx.in_window, self.ctx.window_origin
+        if self.guided:
+            return self._guided_keys(state, robots, present)
         out = []
         for u in robots:
             cu = cells[u]
@@ -304,13 +352,29 @@ class Imdp:
             out.append((self.goal_flat[u], cu, db, *[v for v in present if near[v + shift]]))
         return out
 
+    def _guided_keys(self, state: ImdpState, robots: Sequence[int], present: list[int]) -> list[tuple]:
+        """:meth:`situation_keys` when some robot is guided: the key names the feature target and
+        a ``d_best'`` on its distance that shows the robot's stagnation toward its goal."""
+        cells = state.cells
+        near, origin = self.ctx.in_window, self.ctx.window_origin
+        out = []
+        for u in robots:
+            cu = cells[u]
+            shift = origin - cu
+            fd_now = self.feature_dist[u][cu]
+            db = fd_now - (self.dist[u][cu] - state.d_best[u]) - self.stagnation[u]
+            if db < fd_now - 63:
+                db = fd_now - 63
+            out.append((self.feature_flat[u], cu, db, *[v for v in present if near[v + shift]]))
+        return out
+
     def situations_of(self, state: ImdpState, keyed: Sequence[tuple[int, tuple]]) -> list[Situation]:
         """:data:`Situation` records (map coordinates) of ``[(robot, key), ...]``."""
         rc = self.ctx.rc
         out = []
         for u, (_, cu, db, *occ) in keyed:
             r, c = rc(cu)
-            g = self.goals[u]
+            g = self.feature_goals[u]
             out.append((r, c, g[0], g[1], db, tuple(rc(v) for v in occ)))
         return out
 
@@ -345,4 +409,4 @@ def situation_features(feature_ctx, situations: Sequence[Situation]) -> np.ndarr
     return features_batch(feature_ctx, centres, goals, d_best, occ, np.arange(b))
 
 
-__all__ = ["ImdpState", "MapContext", "Imdp", "imdp_robots", "situation_features", "Situation"]
+__all__ = ["ImdpState", "MapContext", "Imdp", "imdp_robots", "situation_features", "Situation", "PROGRESS_CHOICES"]

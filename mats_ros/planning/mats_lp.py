@@ -7,6 +7,9 @@ Registered names:
 - ``mats-lp-random-policy``: ablation, uniform priors, random moves for the non-branching
   robots and random-rollout values instead of the network.
 - ``mats-lp-no-proximal``: ablation, ``K = 1`` (only the planning robot branches).
+- ``mats-lp-congestion``: not in the paper, ``guidance = "congestion"``: the planning robot's
+  IMDP target is the cell ``lookahead`` (3) ahead on a congestion-aware path it re-plans every
+  step from its own memory of seen robots (Follower's path layer, :mod:`.congestion`).
 
 Config keys (CLI ``--planner-config`` / ROS parameters): every :class:`MatsLpConfig` field
 (``expansions``, ``time_budget_ms``, ``planning_agents``, ``c_puct``, ...), plus ``weights``
@@ -18,7 +21,8 @@ them is refused when the planner is built, naming both. Strings are parsed
 Memory: the planner keeps its own ``d_best`` (the smallest distance to the current goal since it
 was assigned), reset when ``observation.goal_index`` changes, and for cycle breaking its last
 ``cycle_breaking`` observations (own cell and goal, the seen robots' cells and goals,
-``d_best``). Nothing else survives a step.
+``d_best``); with ``guidance = "congestion"`` also its counts of robots seen per cell since its
+goal was assigned (:class:`~.congestion.SeenCounts`). Nothing else survives a step.
 """
 
 from __future__ import annotations
@@ -32,9 +36,10 @@ import numpy as np
 from ..core.actions import NUM_ACTIONS
 from ..core.config import config_from_dict
 from ..core.distances import CostToGo
-from ..core.grid import GridMap
+from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
-from .imdp import Imdp, MapContext
+from .congestion import SeenCounts
+from .imdp import Imdp, MapContext, imdp_robots
 from .mcts import Evaluator, MatsLpConfig, SearchResult, SituationCache, run_lockstep, search, search_coroutine
 from .shared import map_memo, shared_evaluator
 
@@ -95,6 +100,15 @@ class MatsLpPlanner:
         self.last_result: Optional[SearchResult] = None
         self._recent: deque = deque(maxlen=max(config.cycle_breaking, 1))  # observations, for cycle_breaking
         self.cycles_broken = 0  # moves sampled because the observation recurred
+        if config.guidance == "congestion":
+            from .follower import shared_paths
+
+            self.paths = shared_paths(grid)
+            self.seen = SeenCounts(grid.shape)
+        #: the congestion-aware path of the last decision (``guidance="congestion"``), else []
+        self.last_path: list[Cell] = []
+        #: the planning robot's IMDP target of the last decision (its goal without guidance)
+        self.last_subgoal: Optional[Cell] = None
 
     @property
     def obs_radius(self) -> int:
@@ -110,7 +124,28 @@ class MatsLpPlanner:
             self._goal_index, self._goal, self.d_best = observation.goal_index, observation.goal, d_now
         self.d_best = min(self.d_best, d_now)
         c = self.config
-        return Imdp.from_observation(self.map_ctx, observation, self.d_best, c.imdp_radius, c.reward, c.on_goal)
+        if c.guidance == "shortest":
+            self.last_subgoal = observation.goal
+            return Imdp.from_observation(self.map_ctx, observation, self.d_best, c.imdp_radius, c.reward, c.on_goal)
+        robots = imdp_robots(self.map_ctx, observation, c.imdp_radius)
+        return Imdp(self.map_ctx, robots, self.d_best, c.reward, c.on_goal, self._subgoals(observation, robots),
+                    c.progress)
+
+    def _subgoals(self, observation: Observation, robots: list[tuple[Cell, Cell]]) -> list[Optional[Cell]]:
+        """Per IMDP robot its guided target (``guidance="congestion"``): for this robot the cell
+        ``lookahead`` along its re-planned congestion-aware path (its memory updated with
+        ``observation`` first), for the others by ``guide_others`` (``None``: its goal)."""
+        c = self.config
+        counts = self.seen.update(observation)
+        path = self.paths.path(observation.position, observation.goal, counts, c.dynamic_weight)
+        self.last_path = path
+        own = path[min(c.lookahead, len(path) - 1)] if len(path) >= 2 else observation.goal
+        self.last_subgoal = own
+        subgoals: list[Optional[Cell]] = [own]
+        for cell, goal in robots[1:]:
+            subgoals.append(self.paths.static_step_ahead(cell, goal, c.lookahead)
+                            if c.guide_others == "static" else None)
+        return subgoals
 
     def _decision_cache(self) -> Optional[SituationCache]:
         if self._cache is not None and len(self._cache) > self.config.cache_entries:
@@ -214,6 +249,9 @@ _VARIANTS = {
     "mats-lp-random-policy": ({"policy": "random"},
                               "MATS-LP ablation: uniform priors and random-rollout values instead of CostTracer"),
     "mats-lp-no-proximal": ({"planning_agents": 1}, "MATS-LP ablation: only the planning robot branches (K = 1)"),
+    "mats-lp-congestion": ({"guidance": "congestion"},
+                           "MATS-LP steered toward a subgoal on a congestion-aware path re-planned every step "
+                           "from the robot's own sightings (Follower's path layer)"),
 }
 
 

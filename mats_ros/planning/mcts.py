@@ -63,13 +63,15 @@ import numpy as np
 from ..core.config import config_from_dict
 from ..core.observation import DEFAULT_OBS_RADIUS
 from ..policy.features import normalisation_of
-from .imdp import ON_GOAL_CHOICES, Imdp, ImdpState
+from .imdp import ON_GOAL_CHOICES, PROGRESS_CHOICES, Imdp, ImdpState
 from .puct_tree import TREE_CHOICES, make_tree
 from .search_states import Children, SituationCache, StateTable, children_of
 
 VALUE_COMBINE_CHOICES = ("mean", "sum")
 POLICY_CHOICES = ("cost-tracer", "random")
 CACHE_CHOICES = ("off", "decision", "robot", "fleet")
+GUIDANCE_CHOICES = ("shortest", "congestion")
+GUIDE_OTHERS_CHOICES = ("goal", "static")
 #: ``MatsLpConfig.prior_below`` of a timed (anytime) search unless set.
 TIMED_PRIOR_BELOW = 32
 
@@ -119,6 +121,24 @@ class MatsLpConfig:
             keeps small) and 0 (the paper's rule) for a fixed-expansion search, whose size the
             user chose. Measured: warehouse x128, 512 steps, 6 expansions: 0.865 with the paper's
             rule, 1.340 with 32 (docs/BENCHMARKS.md).
+        guidance: not in the paper. What the planning robot's IMDP target is: ``shortest`` (the
+            paper: its goal; the cost channel and the progress reward are BFS distances to it)
+            or ``congestion`` (Follower's path layer, from this robot's own observations only:
+            it counts the robots it has seen per cell since its goal was assigned, re-plans a
+            :class:`~.congestion.CongestionPaths` A* path every decision, entry cost static
+            penalty + ``dynamic_weight`` * seen count, and steers toward the path cell
+            ``lookahead`` ahead, as ``follower-ct`` does for the policy alone).
+        lookahead: with ``congestion``, how many path cells ahead the subgoal lies (1 = the next
+            cell; the goal when the path is shorter).
+        dynamic_weight: with ``congestion``, the weight of a seen count in the path's entry cost.
+        guide_others: with ``congestion``, the other IMDP robots' targets: ``goal`` (their
+            observed goals, plain distance) or ``static`` (the cell ``lookahead`` along their
+            least static-penalty path: what their own planners would do, minus their memory,
+            which this robot cannot observe).
+        progress: with ``congestion``, what a guided robot's progress reward measures:
+            ``subgoal`` (getting closer than its best to the subgoal; the network's progress
+            signal still shows its stagnation toward its goal) or ``goal`` (the goal distance,
+            as the paper; only the cost channel points at the subgoal).
     """
 
     expansions: int = 250
@@ -139,6 +159,11 @@ class MatsLpConfig:
     tree: str = "auto"
     cycle_breaking: int = 8
     prior_below: Optional[int] = None
+    guidance: str = "shortest"
+    lookahead: int = 3
+    dynamic_weight: float = 1.0
+    guide_others: str = "goal"
+    progress: str = "subgoal"
 
     def __post_init__(self) -> None:
         def need(name: str, ok: bool, what: str) -> None:
@@ -172,6 +197,11 @@ class MatsLpConfig:
         need("cycle_breaking", is_int(self.cycle_breaking) and self.cycle_breaking >= 0, "an integer >= 0")
         need("prior_below", self.prior_below is None or (is_int(self.prior_below) and self.prior_below >= 0),
              "None or an integer >= 0")
+        need("guidance", self.guidance in GUIDANCE_CHOICES, f"one of {GUIDANCE_CHOICES}")
+        need("lookahead", is_int(self.lookahead) and self.lookahead >= 1, "an integer >= 1")
+        need("dynamic_weight", is_num(self.dynamic_weight) and self.dynamic_weight >= 0, "a number >= 0")
+        need("guide_others", self.guide_others in GUIDE_OTHERS_CHOICES, f"one of {GUIDE_OTHERS_CHOICES}")
+        need("progress", self.progress in PROGRESS_CHOICES, f"one of {PROGRESS_CHOICES}")
 
     def prior_threshold(self, timed: bool) -> int:
         """The ``prior_below`` in force for a search that was (``timed``) or was not under a clock."""
