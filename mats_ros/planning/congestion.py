@@ -32,6 +32,7 @@ from scipy.sparse.csgraph import dijkstra, shortest_path
 
 from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
+from .shared import map_memo
 
 #: Cost of a cell that cannot reach the goal (obstacles included) in a static-cost field.
 UNREACHABLE_COST = np.inf
@@ -286,3 +287,8 @@ class CongestionPaths:
             if dynamic is not None:
                 total += dynamic_weight * float(dynamic[r, c])
         return total
+
+
+def shared_paths(grid: GridMap) -> CongestionPaths:
+    """One :class:`CongestionPaths` per map object (its heuristic cache serves every robot)."""
+    return map_memo(grid, ("congestion-paths",), lambda: CongestionPaths(grid))

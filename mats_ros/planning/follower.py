@@ -44,9 +44,8 @@ from ..core.distances import UNREACHABLE, CostToGo
 from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
 from ..policy.features import features_from_observations
-from .congestion import CongestionPaths, SeenCounts
+from .congestion import SeenCounts, shared_paths
 from .cost_tracer_planner import CostTracerConfig, CostTracerPlanner
-from .shared import map_memo
 
 
 def _check_weight(label: str, value: Any) -> None:
@@ -99,11 +98,6 @@ class FollowerCTConfig:
     @classmethod
     def from_dict(cls, config: dict[str, Any]) -> "FollowerCTConfig":
         return config_from_dict(cls, config, "follower-ct")
-
-
-def shared_paths(grid: GridMap) -> CongestionPaths:
-    """One :class:`CongestionPaths` per map object (its heuristic cache serves every robot)."""
-    return map_memo(grid, ("congestion-paths",), lambda: CongestionPaths(grid))
 
 
 class _PathFollowing:

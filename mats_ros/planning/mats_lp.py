@@ -38,7 +38,7 @@ from ..core.config import config_from_dict
 from ..core.distances import CostToGo
 from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
-from .congestion import SeenCounts
+from .congestion import SeenCounts, shared_paths
 from .imdp import Imdp, MapContext, imdp_robots
 from .mcts import Evaluator, MatsLpConfig, SearchResult, SituationCache, run_lockstep, search, search_coroutine
 from .shared import map_memo, shared_evaluator
@@ -101,8 +101,6 @@ class MatsLpPlanner:
         self._recent: deque = deque(maxlen=max(config.cycle_breaking, 1))  # observations, for cycle_breaking
         self.cycles_broken = 0  # moves sampled because the observation recurred
         if config.guidance == "congestion":
-            from .follower import shared_paths
-
             self.paths = shared_paths(grid)
             self.seen = SeenCounts(grid.shape)
         #: the congestion-aware path of the last decision (``guidance="congestion"``), else []
