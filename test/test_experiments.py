@@ -62,3 +62,44 @@ def test_bad_csv_row_is_reported_with_its_line(tmp_path):
         w.writerow({k: "1" for k in ex.CSV_FIELDS} | {"throughput": ""})
     with pytest.raises(ValueError, match=r"random.csv:2: row lacks throughput"):
         ex.read_rows(p)
+
+
+def test_dense_family_grid_is_the_benchmarks_dense_instances():
+    planners = ex.family_planners("dense")
+    assert planners == ("mats-lp-congestion", "mats-lp", "cost-tracer", "follower",
+                        "follower-ct@follower-ct-la3:lookahead=3")
+    la3 = ex.parse_planner(planners[-1])
+    assert (la3.label, la3.name, la3.options) == ("follower-ct-la3", "follower-ct", {"lookahead": "3"})
+    eps = ex.episodes("dense", list(planners))
+    assert len(eps) == (3 * 5 + 10 + 10) * 5 and {e.steps for e in eps} == {256}
+    warehouse = [e for e in eps if e.map == "warehouse"]
+    assert sorted({e.agents for e in warehouse}) == [96, 128, 192] and {e.seed for e in warehouse} == set(range(5))
+    for prefix, group in (("scatter-", "random 17-21"), ("wallmaze-", "maze 17-21")):
+        small = [e for e in eps if e.map.startswith(prefix)]
+        assert len({e.map for e in small}) == 10 and {e.group for e in small} == {group}
+        assert {e.agents for e in small} == {64} and {e.seed for e in small} == {0}
+        assert {e.map.rsplit("-", 1)[1] for e in small} == {str(k) for k in range(10)}
+        for e in small:
+            sides = e.map.split("-")[1].split("x")
+            assert all(17 <= int(s) <= 21 for s in sides)
+    assert {e.planner for e in eps} == set(planners)
+
+
+def test_dense_quick_runs_end_to_end_in_seconds(tmp_path):
+    import argparse
+    import time
+
+    from mats_ros.eval import experiments_cli
+
+    quick = ex.episodes("dense", ["greedy"], quick=True)
+    assert [(e.group, e.agents, e.steps) for e in quick] == [
+        ("warehouse 33x46", 96, 16), ("random 17-21", 64, 16), ("maze 17-21", 64, 16)]
+    t0 = time.perf_counter()
+    args = argparse.Namespace(family="dense", quick=True, planners="greedy,greedy@greedy-2", out=str(tmp_path), jobs=1)
+    assert experiments_cli.run(args) == 0
+    assert time.perf_counter() - t0 < 30
+    rows = ex.read_rows(tmp_path / "dense.csv")
+    assert len(rows) == 6 and {r["planner"] for r in rows} == {"greedy", "greedy-2"}
+    assert {r["group"] for r in rows} == {"warehouse 33x46", "random 17-21", "maze 17-21"}
+    assert all(float(r["throughput"]) >= 0.0 and r["steps"] == "16" for r in rows)
+    assert (tmp_path / "dense.png").stat().st_size > 1000

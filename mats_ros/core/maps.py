@@ -6,8 +6,10 @@ Formats:
 - POGEMA text: ``#`` blocked, ``.`` free; cell markers ``@`` start-only, ``$`` goal-only,
   ``!`` free but never a start or goal. With any marker present, ``.`` cells are both.
 
-Generators: random maps (POGEMA's obstacle draw), mazes with a given corridor width, and the
-33x46 warehouse of the paper (RHCR's layout, written with cell markers).
+Generators: random maps (POGEMA's obstacle draw), mazes with a given corridor width, the
+33x46 warehouse of the paper (RHCR's layout, written with cell markers), and the POGEMA
+benchmark's two 17-21 cell generators (the ``pogema-toolbox`` random scatter and its wall-growing
+maze), written from their description and checked against the toolbox by the tests.
 """
 
 from __future__ import annotations
@@ -207,6 +209,143 @@ def maze_map(size: int, corridor_width: int, seed: int, loops: float = 0.0) -> G
     return GridMap(f"maze-{size}-{corridor_width}-{seed}{suffix}", obstacles)
 
 
+# ----------------------------------------------------------------------------- the POGEMA benchmark's generators
+# The POGEMA benchmark's random and maze maps (17-21 cells a side) come from pogema-toolbox 0.1.1's
+# generators. Both are re-implemented here from what they do (same draws from the same seeded
+# numpy Generator), so the maps agree cell for cell with the toolbox's (test_core_maps.py checks
+# it when the toolbox is importable). Every parameter that changes the map is in the map's name.
+
+BENCHMARK_SIDES = (17, 21)          # side lengths drawn, inclusive, as the benchmark's maps
+BENCHMARK_RANDOM_DENSITY = (0.1, 0.3)
+BENCHMARK_MAZE_DENSITY = (0.0, 1.0)
+BENCHMARK_MAZE_COMPONENTS = (1, 8)
+BENCHMARK_MAZE_STRAIGHT = (0.75, 0.85)
+
+
+def scatter_map(height: int, width: int, obstacles: int, seed: int) -> GridMap:
+    """The toolbox's random map: exactly ``obstacles`` blocked cells on a ``height x width`` grid.
+
+    Cells are drawn with ``default_rng(seed)`` as a column ``integers(0, width)`` then a row
+    ``integers(0, height)``; a draw that hits a blocked cell is repeated, until ``obstacles``
+    cells are blocked. The free cells need not be connected (instances keep each robot inside
+    its component, as POGEMA does). Name: ``scatter-<height>x<width>-<obstacles>-<seed>``.
+    """
+    _check_range("height", height, 1, 4096)
+    _check_range("width", width, 1, 4096)
+    _check_range("obstacles", obstacles, 0, height * width)
+    rng = np.random.default_rng(seed)
+    blocked = np.zeros((height, width), dtype=bool)
+    placed = 0
+    while placed < obstacles:
+        col = int(rng.integers(0, width))
+        row = int(rng.integers(0, height))
+        if not blocked[row, col]:
+            blocked[row, col] = True
+            placed += 1
+    return GridMap(f"scatter-{height}x{width}-{obstacles}-{seed}", blocked)
+
+
+def benchmark_random_params(seed: int) -> tuple[int, int, int]:
+    """``(height, width, obstacles)`` of the benchmark-style random map of ``seed``: sides drawn in
+    17-21 and a density in [0.1, 0.3) from ``default_rng(seed)`` (width, height, density, in this
+    order, as the toolbox does); ``obstacles = int(height * width * density)``."""
+    rng = np.random.default_rng(seed)
+    width = int(rng.integers(BENCHMARK_SIDES[0], BENCHMARK_SIDES[1] + 1))
+    height = int(rng.integers(BENCHMARK_SIDES[0], BENCHMARK_SIDES[1] + 1))
+    density = float(rng.uniform(*BENCHMARK_RANDOM_DENSITY))
+    return height, width, int(width * height * density)
+
+
+def benchmark_random_name(seed: int) -> str:
+    """The map name (``scatter-...``) of :func:`benchmark_random_params` for ``seed``."""
+    height, width, obstacles = benchmark_random_params(seed)
+    return f"scatter-{height}x{width}-{obstacles}-{seed}"
+
+
+def wall_maze_map(height: int, width: int, walls: int, components: int, straight: float, seed: int) -> GridMap:
+    """The toolbox's maze (PRIMAL2's): walls grown from seed points on a ``height x width`` grid.
+
+    ``height`` and ``width`` are odd (3 or more). On the grid with a one-cell border wall around it
+    (``(height + 2) x (width + 2)``), ``walls`` times: a wall starts at a random even cell (column
+    drawn first, then row, from ``default_rng(seed)``) and makes up to ``components`` two-cell
+    steps; each step picks among the in-bounds neighbours two cells away (order: left, right, up,
+    down) with weight ``straight`` for the one that continues the last direction and
+    ``1 - straight`` for each other (all equal when none continues it), and is walled
+    (with the cell between) only if the target is free; the direction is kept either way. The
+    border is then cut off. Free cells need not be connected. Name:
+    ``wallmaze-<height>x<width>-<walls>-<components>-<straight>-<seed>`` (``straight`` as Python
+    writes the float, so the name gives back the same number).
+    """
+    for field_, value in (("height", height), ("width", width)):
+        _check_range(field_, value, 3, 4095)
+        if value % 2 == 0:
+            raise ValueError(f"wall maze {field_} must be odd, got {value}")
+    _check_range("walls", walls, 0, 10 ** 6)
+    _check_range("components", components, 1, 4096)
+    straight = float(straight)
+    if not 0.0 <= straight <= 1.0:
+        raise ValueError(f"wall maze straight must be a probability in [0, 1], got {straight!r}")
+    rng = np.random.default_rng(seed)
+    rows, cols = height + 2, width + 2
+    grid = np.zeros((rows, cols), dtype=bool)
+    grid[0, :] = grid[-1, :] = True
+    grid[:, 0] = grid[:, -1] = True
+    for _ in range(walls):
+        col = int(rng.integers(0, cols // 2)) * 2
+        row = int(rng.integers(0, rows // 2)) * 2
+        grid[row, col] = True
+        heading = (0, 0)
+        for _ in range(components):
+            targets = []
+            if col > 1:
+                targets.append((row, col - 2))
+            if col < cols - 2:
+                targets.append((row, col + 2))
+            if row > 1:
+                targets.append((row - 2, col))
+            if row < rows - 2:
+                targets.append((row + 2, col))
+            ahead = (row + heading[0], col + heading[1])
+            weights = [straight if t == ahead else 1.0 - straight for t in targets]
+            if all(w == straight for w in weights):
+                weights = [1.0 / len(weights)] * len(weights)
+            else:
+                total = sum(weights)
+                weights = [w / total for w in weights]
+            nr, nc = targets[int(rng.choice(len(targets), p=weights))]
+            heading = (nr - row, nc - col)
+            if not grid[nr, nc]:
+                grid[nr, nc] = True
+                grid[(nr + row) // 2, (nc + col) // 2] = True
+                row, col = nr, nc
+    return GridMap(f"wallmaze-{height}x{width}-{walls}-{components}-{straight!r}-{seed}", grid[1:-1, 1:-1].copy())
+
+
+def benchmark_maze_params(seed: int) -> tuple[int, int, int, int, float]:
+    """``(height, width, walls, components, straight)`` of the benchmark-style maze of ``seed``.
+
+    Drawn from ``default_rng(seed)`` in the toolbox's order: width and height in 17-21 (made odd:
+    ``2 * (n // 2) + 1``, so 17, 19 or 21), a density in [0, 1), components in 1-8, a go-straight
+    probability in [0.75, 0.85);
+    ``walls = int((height + 2) * (width + 2) * density // components)``.
+    """
+    rng = np.random.default_rng(seed)
+    width = int(rng.integers(BENCHMARK_SIDES[0], BENCHMARK_SIDES[1] + 1))
+    height = int(rng.integers(BENCHMARK_SIDES[0], BENCHMARK_SIDES[1] + 1))
+    density = float(rng.uniform(*BENCHMARK_MAZE_DENSITY))
+    components = int(rng.integers(BENCHMARK_MAZE_COMPONENTS[0], BENCHMARK_MAZE_COMPONENTS[1] + 1))
+    straight = float(rng.uniform(*BENCHMARK_MAZE_STRAIGHT))
+    height, width = 2 * (height // 2) + 1, 2 * (width // 2) + 1
+    walls = int((height + 2) * (width + 2) * density // components)
+    return height, width, walls, components, straight
+
+
+def benchmark_maze_name(seed: int) -> str:
+    """The map name (``wallmaze-...``) of :func:`benchmark_maze_params` for ``seed``."""
+    height, width, walls, components, straight = benchmark_maze_params(seed)
+    return f"wallmaze-{height}x{width}-{walls}-{components}-{straight!r}-{seed}"
+
+
 WAREHOUSE_SHELF_COLUMNS = ((7, 16), (18, 27), (29, 38))
 WAREHOUSE_START_COLUMNS = (1, 2, 4, 5, 40, 41, 43, 44)
 
@@ -249,11 +388,18 @@ MAP_FAMILIES = {
     "maze-<size>-<corridor width>-<seed>": "a perfect maze with corridors of the given width (e.g. maze-25-1-0)",
     "maze-<size>-<corridor width>-<seed>-loops<pct>": "the same maze with pct % of its remaining inner walls opened "
                                                       "(cycles, e.g. maze-25-1-0-loops20)",
+    "scatter-<height>x<width>-<obstacles>-<seed>": "exactly that many obstacles scattered, the POGEMA benchmark's "
+                                                   "random generator (e.g. scatter-20x21-64-0)",
+    "wallmaze-<height>x<width>-<walls>-<components>-<straight>-<seed>": "walls grown from seed points, the POGEMA "
+                                                                       "benchmark's maze generator (e.g. "
+                                                                       "wallmaze-19x19-18-8-0.8-6)",
     "<path>.map | <path>": "a MovingAI .map file or a POGEMA text map file",
 }
 
 _RANDOM = re.compile(r"^random-(\d+)-(\d+(?:\.\d+)?)-(\d+)$")
 _MAZE = re.compile(r"^maze-(\d+)-(\d+)-(\d+)(?:-loops(\d+))?$")
+_SCATTER = re.compile(r"^scatter-(\d+)x(\d+)-(\d+)-(\d+)$")
+_WALL_MAZE = re.compile(r"^wallmaze-(\d+)x(\d+)-(\d+)-(\d+)-((?:0|1)(?:\.\d+)?(?:e-\d+)?)-(\d+)$")
 
 
 def load_map(name_or_path: Union[str, Path]) -> GridMap:
@@ -267,6 +413,12 @@ def load_map(name_or_path: Union[str, Path]) -> GridMap:
     m = _MAZE.match(name)
     if m:
         return maze_map(int(m[1]), int(m[2]), int(m[3]), int(m[4] or 0) / 100.0)
+    m = _SCATTER.match(name)
+    if m:
+        return scatter_map(*(int(g) for g in m.groups()))
+    m = _WALL_MAZE.match(name)
+    if m:
+        return wall_maze_map(int(m[1]), int(m[2]), int(m[3]), int(m[4]), float(m[5]), int(m[6]))
     path = Path(name)
     if path.exists():
         return load_map_file(path)

@@ -11,9 +11,18 @@ Families (``FAMILIES``; 512 steps each, as in the paper):
 - ``warehouse``: the 33x46 RHCR warehouse, 10 instances, 32, 64, 96, 128, 160, 192 robots.
 - ``ablation``: the warehouse again, CostTracer vs MATS-LP and its ablations (random policy,
   no proximal planning, 125 and 500 expansions).
+- ``dense`` (256 steps, the POGEMA benchmark's dense-fleet instances, issue 13): the warehouse
+  (instance seeds 0-4) with 96, 128 and 192 robots; and 64 robots on 10 random maps and 10 mazes
+  of 17-21 cells a side drawn with the benchmark's generators (``scatter-...`` and
+  ``wallmaze-...`` of map seeds 0-9, see :mod:`mats_ros.core.maps`), instance seed 0. These map
+  seeds give the benchmark's validation maps 000-009 of its random and maze families, and the
+  instance draw its 64-robot scenarios' start cells (checked on maps 000 and 001). Default
+  planners: ``DENSE_PLANNERS`` (congestion-aware MATS-LP, the paper's MATS-LP, CostTracer alone,
+  the Follower-style baselines).
 
-``--quick`` runs a reduced grid of each family (64 steps, fewer maps, robots and seeds) that
-finishes in minutes; its numbers show the trend, not the paper's figures.
+``--quick`` runs a reduced grid of each family (64 steps, fewer maps, robots and seeds; ``dense``:
+16 steps, one instance of each of its three map kinds) that finishes in minutes; its numbers
+show the trend, not the paper's figures.
 
 A planner spec is a registered name, optionally with options and a label:
 ``mats-lp:expansions=125`` (label ``mats-lp:expansions=125``), ``mats-lp@K1:planning_agents=1`` or
@@ -36,6 +45,8 @@ from typing import Any, Callable, Iterable, Sequence
 DEFAULT_PLANNERS = ("greedy", "cost-tracer", "mats-lp")
 ABLATION_PLANNERS = ("cost-tracer", "mats-lp", "mats-lp-random-policy", "mats-lp-no-proximal",
                      "mats-lp:expansions=125", "mats-lp:expansions=500")
+DENSE_PLANNERS = ("mats-lp-congestion", "mats-lp", "cost-tracer", "follower",
+                  "follower-ct@follower-ct-la3:lookahead=3")
 CSV_FIELDS = ("family", "group", "map", "agents", "seed", "planner", "steps", "throughput", "goals_reached",
               "ms_per_decision", "wall_s")
 
@@ -84,10 +95,38 @@ def _maze_agents(size: int, counts: Sequence[int]) -> list[int]:
     return [n for n in counts if 2 * n <= free]
 
 
+def family_planners(family: str) -> tuple[str, ...]:
+    """The planner specs a family runs when none are given."""
+    return {"ablation": ABLATION_PLANNERS, "dense": DENSE_PLANNERS}.get(family, DEFAULT_PLANNERS)
+
+
+DENSE_WAREHOUSE_AGENTS = (96, 128, 192)
+DENSE_WAREHOUSE_SEEDS = range(5)
+DENSE_SMALL_MAPS = range(10)        # map seeds of the 17-21 cell random maps and mazes
+DENSE_SMALL_AGENTS = 64
+DENSE_STEPS = 256
+
+
+def _dense_episodes(planners: Sequence[str], quick: bool) -> list[Episode]:
+    from ..core.maps import benchmark_maze_name, benchmark_random_name
+
+    steps = 16 if quick else DENSE_STEPS
+    agents = DENSE_WAREHOUSE_AGENTS[:1] if quick else DENSE_WAREHOUSE_AGENTS
+    seeds = range(1) if quick else DENSE_WAREHOUSE_SEEDS
+    maps = range(1) if quick else DENSE_SMALL_MAPS
+    out = [Episode("dense", "warehouse 33x46", "warehouse", n, s, p, steps)
+           for n in agents for s in seeds for p in planners]
+    for group, name in (("random 17-21", benchmark_random_name), ("maze 17-21", benchmark_maze_name)):
+        out += [Episode("dense", group, name(m), DENSE_SMALL_AGENTS, 0, p, steps) for m in maps for p in planners]
+    return out
+
+
 def episodes(family: str, planners: Sequence[str], quick: bool = False) -> list[Episode]:
     """Every episode of a family (see the module docstring)."""
     steps = 64 if quick else 512
     out: list[Episode] = []
+    if family == "dense":
+        return _dense_episodes(planners, quick)
     if family == "random":
         densities = (10, 30) if quick else (0, 10, 20, 30)
         maps = range(2) if quick else range(10)
@@ -129,6 +168,8 @@ FAMILIES = {
     "mazes": "10x10, 20x20, 30x30 mazes, 50 maps each, 8-64 robots",
     "warehouse": "the 33x46 warehouse, 10 instances, 32-192 robots",
     "ablation": "warehouse: CostTracer, MATS-LP and its ablations",
+    "dense": "256 steps: the warehouse, 5 instances, 96/128/192 robots; 64 robots on 10 random maps and "
+             "10 mazes of 17-21 cells (the POGEMA benchmark's generators)",
 }
 
 

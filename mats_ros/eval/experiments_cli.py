@@ -1,4 +1,4 @@
-"""``mats-ros experiment random|mazes|warehouse|ablation``: one of the paper's experiment families.
+"""``mats-ros experiment random|mazes|warehouse|ablation|dense``: one of the paper's experiment families.
 
 Progress goes to stderr; ``<out>/<family>.csv`` (one row per episode, resumable) and
 ``<out>/<family>.png`` (throughput vs robots with 95 % confidence intervals) are written, and a
@@ -13,12 +13,14 @@ from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from .experiments import ABLATION_PLANNERS, DEFAULT_PLANNERS, FAMILIES
+    from .experiments import ABLATION_PLANNERS, DEFAULT_PLANNERS, DENSE_PLANNERS, FAMILIES
 
     p.add_argument("family", choices=sorted(FAMILIES), help="; ".join(f"{k}: {v}" for k, v in FAMILIES.items()).replace("%", "%%"))
-    p.add_argument("--quick", action="store_true", help="reduced grid (64 steps, fewer maps/robots/seeds)")
+    p.add_argument("--quick", action="store_true", help="reduced grid (64 steps, fewer maps/robots/seeds; "
+                   "dense: 16 steps, one instance per map kind)")
     p.add_argument("--planners", help="comma-separated planner specs, name[@label][:key=value;key=value] "
-                   f"(default: {','.join(DEFAULT_PLANNERS)}; ablation: {','.join(ABLATION_PLANNERS)})")
+                   f"(default: {','.join(DEFAULT_PLANNERS)}; ablation: {','.join(ABLATION_PLANNERS)}; "
+                   f"dense: {','.join(DENSE_PLANNERS)})")
     p.add_argument("--out", default="experiments", help="output directory (default: ./experiments)")
     p.add_argument("--jobs", type=int, default=1, help="episodes run in parallel processes (default 1)")
 
@@ -29,8 +31,8 @@ def split_planners(text: str) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .experiments import (ABLATION_PLANNERS, DEFAULT_PLANNERS, format_table, plot, plot_throughput_vs_robots,
-                              read_rows, run_family, summarize)
+    from .experiments import (family_planners, format_table, plot, plot_throughput_vs_robots, read_rows, run_family,
+                              summarize)
 
     if args.jobs < 1:
         print("mats-ros experiment: --jobs must be >= 1", file=sys.stderr)
@@ -38,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     if args.planners:
         planners = split_planners(args.planners)
     else:
-        planners = list(ABLATION_PLANNERS if args.family == "ablation" else DEFAULT_PLANNERS)
+        planners = list(family_planners(args.family))
     out = Path(args.out)
     try:
         csv_path = run_family(args.family, planners, out, args.quick, args.jobs)
