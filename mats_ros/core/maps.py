@@ -270,9 +270,10 @@ def wall_maze_map(height: int, width: int, walls: int, components: int, straight
     drawn first, then row, from ``default_rng(seed)``) and makes up to ``components`` two-cell
     steps; each step picks among the in-bounds neighbours two cells away (order: left, right, up,
     down) with weight ``straight`` for the one that continues the last direction and
-    ``1 - straight`` for each other (all equal when none continues it), and is walled
-    (with the cell between) only if the target is free; the direction is kept either way. The
-    border is then cut off. Free cells need not be connected. Name:
+    ``1 - straight`` for each other (all equal when none continues it); the target is walled,
+    with the cell between, and the wall moves there only if the target is free, while the step's
+    direction becomes the last direction either way. The border is then cut off. Free cells need
+    not be connected. Name:
     ``wallmaze-<height>x<width>-<walls>-<components>-<straight>-<seed>`` (``straight`` as Python
     writes the float, so the name gives back the same number).
     """

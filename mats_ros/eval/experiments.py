@@ -16,7 +16,8 @@ Families (``FAMILIES``; 512 steps each, as in the paper):
   of 17-21 cells a side drawn with the benchmark's generators (``scatter-...`` and
   ``wallmaze-...`` of map seeds 0-9, see :mod:`mats_ros.core.maps`), instance seed 0. These map
   seeds give the benchmark's validation maps 000-009 of its random and maze families, and the
-  instance draw its 64-robot scenarios' start cells (checked on maps 000 and 001). Default
+  instance draw the start cells of its 64-robot scenarios (checked: random map 000, mazes 000
+  and 001; test_core_maps.py). Default
   planners: ``DENSE_PLANNERS`` (congestion-aware MATS-LP, the paper's MATS-LP, CostTracer alone,
   the Follower-style baselines).
 
