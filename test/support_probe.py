@@ -7,6 +7,9 @@ the world only when the flood really reaches the planner.
 ``python support_probe.py metrics SECONDS``: prints every ``/fleet/metrics`` payload it
 receives as one line on stdout, for SECONDS, and ``{"matched": true}`` once the world's writer is
 in the graph (a test then starts the planners, so no step passes unseen).
+``python support_probe.py replay ROBOT STEP SECONDS``: reads ``/robot_<ROBOT>/observation`` and,
+0.3 s after the observation of step STEP came, publishes the very same payload once more (what
+the world does when it asks again); prints ``{"replayed": STEP}``; runs for SECONDS.
 """
 
 from __future__ import annotations
@@ -53,6 +56,31 @@ def main() -> int:
                     print('{"matched": true}', flush=True)
 
             node.create_timer(0.05, announce)
+            spin_until(executor, lambda: False, timeout_s=seconds, tick_s=0.01)
+        elif mode == "replay":
+            robot, step, seconds = int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
+            import json
+
+            topic = topics.robot_topic(robot, "observation")
+            pub = node.create_publisher(String, topic, qos.LATCHED)
+            state = {"text": None, "at": 0.0, "done": False}
+
+            def on_obs(msg):
+                try:
+                    seen_step = json.loads(msg.data).get("step")
+                except ValueError:
+                    return
+                if seen_step == step and state["text"] is None:
+                    state["text"], state["at"] = msg.data, time.monotonic() + 0.3
+
+            def tick():
+                if state["text"] is not None and not state["done"] and time.monotonic() >= state["at"]:
+                    state["done"] = True
+                    pub.publish(String(data=state["text"]))
+                    print(json.dumps({"replayed": step}), flush=True)
+
+            node.create_subscription(String, topic, on_obs, qos.LATCHED_READER)
+            node.create_timer(0.02, tick)
             spin_until(executor, lambda: False, timeout_s=seconds, tick_s=0.01)
         else:
             raise SystemExit(f"unknown mode {mode!r}")

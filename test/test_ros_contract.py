@@ -118,7 +118,26 @@ def test_collector_accepts_one_move_per_robot_for_the_open_step_only():
     assert closed.actions.tolist() == [1, 4, 3] and closed.missed == ()
     assert closed.response_ms == pytest.approx((100.0, 300.0, 400.0))
     c.open(1, now=11.0)
-    assert c.offer(0, move(0, 0, 1), now=11.1).reason == "stale_step"
+    assert c.offer(0, move(0, 0, 2), now=11.1).reason == "stale_step"
+
+
+def test_a_byte_identical_copy_of_an_accepted_move_changes_nothing_and_is_not_rejected():
+    c = StepCollector(2, deadline_s=0)
+    c.open(0, now=0.0)
+    assert c.offer(0, move(0, 0, 1), now=0.1) == codecs.Move(0, 0, 1)
+    assert c.offer(0, move(0, 0, 1), now=0.2) == codecs.Move(0, 0, 1)  # re-sent: the same move back
+    assert c.offer(1, move(0, 0, 1), now=0.2).reason == "wrong_robot"  # a copy on another topic is not
+    assert c.answered == 1 and not c.ready(now=1e9) and c.resent == 1
+    assert c.offer(1, move(1, 0, 3), now=0.3) == codecs.Move(1, 0, 3)
+    closed = c.close()
+    assert closed.actions.tolist() == [1, 3] and closed.response_ms == pytest.approx((100.0, 300.0))
+    c.open(1, now=1.0)
+    assert c.offer(1, move(1, 0, 3), now=1.1) == codecs.Move(1, 0, 3)  # a copy that crossed the close
+    assert c.offer(1, move(1, 0, 4), now=1.1).reason == "stale_step"  # not a copy: stale
+    assert c.answered == 0 and c.resent == 2
+    c.close()
+    c.open(2, now=2.0)
+    assert c.offer(1, move(1, 0, 3), now=2.1).reason == "stale_step"  # two steps back: stale
 
 
 def test_collector_deadline_makes_missing_robots_wait():

@@ -15,7 +15,7 @@ import pytest
 from mats_ros.core.actions import WAIT
 from mats_ros.core.maps import load_map
 from mats_ros.core.world import LifelongWorld
-from mats_ros.eval.runner import planner_rng
+from mats_ros.eval.runner import planner_rng, run_episode
 from mats_ros.planning.registry import make_planner
 from mats_ros.ros.dds import domain_id_for
 from mats_ros.ros.fleet_processes import FleetRun
@@ -133,3 +133,38 @@ def test_the_world_serves_topics_while_its_fleet_moves_and_gives_up_on_robots_th
     assert np.array_equal(np.array(got["positions"]), np.stack(expected))
     executed = np.array(got["executed"])
     assert (executed[list(support_fleets.SILENT_STEPS), support_fleets.SILENT_ROBOT] == WAIT).all()
+
+
+def test_the_world_asks_again_for_a_missing_move_and_a_planner_answers_a_repeat_with_the_same_bytes(fleet_run):
+    """Deadline 0, 2 robots, robot 1's planner starts late: while step 0 is open the world
+    publishes robot 1's observation again every reask_s (counted in ``reasked``); robot 0's
+    observation replayed by a third process makes robot 0's planner publish its move again, and
+    the world takes that byte-identical copy as nothing (``resent_moves``, not a rejection). The
+    trajectory is the in-process one."""
+    sc = Scenario(map="random-12-10-0", robots=2, seed=2, steps=6, deadline_s=0, planner="greedy")
+    run = fleet_run(sc, domain_base=201)
+    probe = spawn(run, [str(HERE / "support_probe.py"), "metrics", "120"], "probe.log", stdout=subprocess.PIPE)
+    replay = spawn(run, [str(HERE / "support_probe.py"), "replay", "0", "0", "120"], "replay.log",
+                   stdout=subprocess.PIPE)
+    fleet_run.extra += [probe, replay]
+    seen, replayed = LineReader(probe.stdout), LineReader(replay.stdout)
+    world = run.start_world({"reask_s": 0.3, "start_timeout_s": 1.0, "heartbeat_s": 0.1})
+    watch = WorldWatch(world, run.workdir / "world.log")
+    while (m := seen.next_json(timeout=90)) != {"matched": True}:
+        assert m is not None, "the probe ended before it saw the world"
+    run.start_planners(0, 0)
+    assert replayed.next_json(timeout=60) == {"replayed": 0}
+    while True:  # step 0 waits for robot 1: the world keeps asking it, robot 0's copy was taken
+        m = seen.next_json(timeout=60)
+        assert m is not None and m["step"] == 0, m
+        if m.get("reasked", 0) >= 3 and m.get("resent_moves", 0) >= 1:
+            break
+    run.start_planners(1, 1)
+    watch.until(lambda: watch.final is not None, timeout=120)
+    assert world.wait(timeout=30) == 0
+    final = watch.final
+    assert final["rejected_total"] == 0 and final["missed_moves"] == 0
+    assert final["reasked"] >= 3 and final["resent_moves"] >= 1
+    reference = run_episode(load_map(sc.map), sc.robots, sc.seed, sc.planner, sc.steps, record=True)
+    positions = np.array(json.loads(run.trajectory_file.read_text())["positions"])
+    assert np.array_equal(positions, reference.positions)

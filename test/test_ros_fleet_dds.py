@@ -84,6 +84,10 @@ BAD_OBSERVATIONS = ["{", "[]", '{"schema":"mats_ros/move","version":1}',
                     '{"schema":"mats_ros/observation","version":1,"robot":0}']
 
 
+#: Hostile payloads per move topic in one burst (the world's move readers keep 4 samples).
+BURST = 2
+
+
 def hostile_main(robots: int, phase1: int, phase2: int) -> int:
     """Publish ``phase1`` payloads before stepping starts and ``phase2`` while the world steps."""
     import rclpy
@@ -121,18 +125,23 @@ def hostile_main(robots: int, phase1: int, phase2: int) -> int:
         if not spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs), 30):
             print(json.dumps({"error": "the world's move subscriptions never matched"}), flush=True)
             return 1
+        def taken():  # the world counted every payload sent so far
+            return seen["metrics"] is not None and seen["metrics"]["rejected_total"] >= sum(sent.values())
+
+        # Bursts of at most BURST per move topic, each once the world has counted the last: its
+        # readers keep only a few samples (qos.MOVE_READER), and what DDS drops unseen no one can count.
         for k in range(phase1):
             send(k)
-            if k % 20 == 19:
-                rclpy.spin_once(node, timeout_sec=0.002)
+            if k % (BURST * robots) == BURST * robots - 1:
+                spin_until(taken, 10)
         print(json.dumps({"phase1_sent": phase1}), flush=True)
         if not spin_until(lambda: seen["metrics"] is not None and seen["metrics"]["step"] >= 2, 60):
             print(json.dumps({"error": "the world never stepped"}), flush=True)
             return 1
         for k in range(phase1, phase1 + phase2):
             send(k)
-            if k % 20 == 19:
-                rclpy.spin_once(node, timeout_sec=0.002)
+            if k % (BURST * robots) == BURST * robots - 1:
+                spin_until(taken, 10)
         for i, p in enumerate(obs_pubs):
             for text in BAD_OBSERVATIONS:
                 p.publish(String(data=text))

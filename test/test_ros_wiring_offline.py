@@ -86,7 +86,8 @@ def test_a_forged_move_that_comes_first_never_takes_the_robots_slot():
     assert c.offer(3, encode_move(3, 0, 4, key=bytes(32)), 0.0).reason == "bad_auth"  # another key
     real = c.offer(3, encode_move(3, 0, 1, key=key), 0.0)
     assert real.action == 1 and c.moved == {3}
-    assert c.offer(3, encode_move(3, 0, 1, key=key), 0.0).reason == "duplicate_move"
+    assert c.offer(3, encode_move(3, 0, 2, key=key), 0.0).reason == "duplicate_move"
+    assert c.offer(3, encode_move(3, 0, 1, key=key), 0.0) == real and c.resent == 1  # the same bytes again
     # bad_auth comes before every semantic check: a forged move for another robot or step too
     assert c.offer(3, encode_move(2, 0, 1), 0.0).reason == "bad_auth"
     assert c.offer(3, encode_move(3, 9, 1), 0.0).reason == "bad_auth"

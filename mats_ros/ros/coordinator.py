@@ -59,6 +59,7 @@ class FleetCoordinator:
         self.violation: Optional[InvariantViolation] = None
         #: topic -> writers seen on it beyond the one expected (the node's graph check fills it)
         self.extra_writers: dict[str, int] = {}
+        self.reasked = 0  # robot-steps whose observation the world published again (world_node.reask_s)
         self.collector = StepCollector(adapter.num_robots, deadline_s, key=key)
         self.metrics = FleetMetrics(adapter.num_robots, steps)
         self.record = bool(record)
@@ -167,6 +168,8 @@ class FleetCoordinator:
         body = self.metrics.snapshot(final=final)
         body["phase"] = self.phase
         body["extra_writers"] = dict(self.extra_writers)
+        body["reasked"] = self.reasked
+        body["resent_moves"] = self.collector.resent
         if self.violation is not None:
             body["invariant_violation"] = str(self.violation)[:400]
         if now is not None and self.phase == "moving":

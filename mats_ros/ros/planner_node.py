@@ -113,6 +113,8 @@ class PlannerNode(Node):
         self.pending: Optional[str] = None  # the latest observation that came before its map
         self.outbox: Optional[String] = None
         self._outbox_lock = threading.Lock()
+        self.last_move: Optional[tuple[int, String]] = None  # (step, message) last published
+        self.resent = 0
 
     @property
     def rejected(self) -> int:
@@ -219,7 +221,8 @@ class PlannerNode(Node):
                                                      f"{fingerprint}, the pinned one is {self.map_gate.fingerprint}"))
             return
         if obs.step == self.obs_gate.last_step:
-            return  # already answered (a re-delivered latched sample)
+            self._resend(obs.step)  # the world asks again: our move may have been lost
+            return
         verdict = self.obs_gate.check(obs, self.grid)
         if verdict is not None:
             self._reject("an observation", verdict)
@@ -245,6 +248,7 @@ class PlannerNode(Node):
         text = encode_move(self.robot, d.step, d.action, d.decision_ms, d.expansions, d.budget_ms, self.key)
         with self._outbox_lock:
             self.outbox = String(data=text)
+            self._outbox_step = d.step
         self.flush()
 
     def flush(self) -> None:
@@ -252,7 +256,19 @@ class PlannerNode(Node):
             if self.outbox is None or self.move_pub.get_subscription_count() == 0:
                 return
             msg, self.outbox = self.outbox, None
+            self.last_move = (self._outbox_step, msg)
         self.move_pub.publish(msg)
+
+    def _resend(self, step: int) -> None:
+        """The world published step ``step``'s observation again: it has no move from this robot
+        (the world's reader may have dropped it in a flood: it keeps only a few samples). Publish
+        the same move again, byte for byte (the world ignores a copy of a move it has); nothing
+        if this step's move is not decided yet."""
+        with self._outbox_lock:
+            last = self.last_move
+        if last is not None and last[0] == step:
+            self.resent += 1
+            self.move_pub.publish(last[1])
 
     # ------------------------------------------------------------------ goals
 

@@ -8,10 +8,14 @@ MAP = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=Reliabili
 #: ``observation`` and ``goal``: reliable, transient local, depth 1 (a restarted planner gets the
 #: current step's observation at once).
 LATCHED = MAP
-#: ``move``: reliable, volatile. The world reads with a deep queue so bursts are counted, not lost.
+#: ``move``: reliable, volatile. The world's reader keeps 4 samples: DDS holds (and reassembles)
+#: at most that many per move topic before the world takes them, so a flood of large samples
+#: costs a bounded amount of memory (measured: 100 x 5 MiB on one topic, +8 MiB peak; with 256,
+#: +246 MiB). A flood can then push a real move out before the world takes it; the world asks
+#: again (``reask_s``) and the planner sends the same move again, so that costs time, not the step.
 MOVE_WRITER = QoSProfile(depth=8, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
-MOVE_READER = QoSProfile(depth=256, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+MOVE_READER = QoSProfile(depth=4, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 #: ``/fleet/throughput`` and ``/fleet/metrics``: reliable, transient local, depth 1.
 FLEET = MAP

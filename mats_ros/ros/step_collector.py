@@ -5,6 +5,9 @@ closes the step once every robot has answered or the deadline has passed. A robo
 accepted move by then waits (action 0) and counts as a missed move. A payload that does not
 belong to the open step is rejected and leaves the step untouched; a robot's move that comes
 after its step was closed without it is rejected as ``late_move`` (not hostile, just late).
+A byte-identical copy of a move already accepted (this step's or the last closed step's: a
+planner publishes its move again when the world re-publishes the observation, see
+:mod:`mats_ros.ros.world_node`) changes nothing and is counted in ``resent``, not rejected.
 """
 
 from __future__ import annotations
@@ -59,7 +62,10 @@ class StepCollector:
         self._recent_missed: dict[int, set[int]] = {}  # the last few steps' missed robots
         self._opened_at = 0.0
         self._moves: dict[int, Move] = {}
+        self._texts: dict[int, str] = {}  # the accepted payloads of the open step
+        self._last_texts: dict[int, str] = {}  # ... and of the last closed step
         self._response_ms: list[float] = []
+        self.resent = 0
 
     @property
     def is_open(self) -> bool:
@@ -74,12 +80,16 @@ class StepCollector:
             raise ValueError(f"step {step} was already collected (next is {self.current})")
         self.step, self.current, self._opened_at = int(step), int(step), float(now)
         self.step_deadline_s = self.deadline_s if deadline_s is None else float(deadline_s)
-        self._moves, self._response_ms = {}, []
+        self._moves, self._texts, self._response_ms = {}, {}, []
 
     def offer(self, topic_robot: int, text, now: float) -> Union[Move, Rejection]:
         """A payload that arrived on ``robot_<topic_robot>/move``; the accepted move or why not."""
         move = decode_move(text, self.key)
         if isinstance(move, Rejection):
+            return move
+        if move.robot == topic_robot and (text == self._texts.get(move.robot) or (
+                move.step == self.current - 1 and text == self._last_texts.get(move.robot))):
+            self.resent += 1  # a copy of an accepted move: nothing to change, nothing hostile
             return move
         if not 0 <= move.robot < self.num_robots:
             return Rejection("unknown_robot", "robot", f"robot {move.robot} is not in this fleet (0..{self.num_robots - 1})")
@@ -98,6 +108,7 @@ class StepCollector:
         if move.robot in self._moves:
             return Rejection("duplicate_move", "robot", f"robot {move.robot} already moved in step {self.step}")
         self._moves[move.robot] = move
+        self._texts[move.robot] = text
         self._response_ms.append(1000.0 * (now - self._opened_at))
         return move
 
@@ -138,6 +149,7 @@ class StepCollector:
         closed = ClosedStep(self.step, actions, missed, decision, tuple(self._response_ms), expansions, budgets)
         self._recent_missed[self.step] = set(missed)
         self._recent_missed.pop(self.step - RECENT_STEPS, None)
+        self._last_texts, self._texts = self._texts, {}
         self.step = None
         self.current += 1
         return closed

@@ -43,8 +43,13 @@ SCENARIO_DEFAULTS = Scenario().ros_parameters()
 #: control period; 0 = as soon as the previous step is done).
 #: ``writer_check_s``: how often the ROS graph is checked for a second writer on a fleet topic
 #: (:mod:`mats_ros.ros.writer_watch`; reported as ``extra_writers`` on ``/fleet/metrics``; 0 = never).
+#: ``reask_s``: while a step is open, every this many seconds the world publishes the step's
+#: observation again to each robot it has no move from (counted as ``reasked``); a planner that
+#: has answered then publishes its move again (the move readers keep only a few samples, so a
+#: flood on a move topic can push a real move out; with ``deadline_s`` 0 that would stall the
+#: fleet for good). 0 = never.
 NODE_DEFAULTS = {"fleet_adapter": "simulator", "start_timeout_s": 60.0, "motion_timeout_s": 10.0,
-                 "heartbeat_s": 0.5, "step_period_s": 0.0, "writer_check_s": 2.0, "trajectory_file": "", "metrics_stdout": False,
+                 "heartbeat_s": 0.5, "step_period_s": 0.0, "writer_check_s": 2.0, "reask_s": 1.0, "trajectory_file": "", "metrics_stdout": False,
                  "min_observers": 0, "fleet_key": ""}  # viz (issue 17): wait for this many /fleet/state readers (a recorder)
 #: Fleet topics whose writers one graph check counts (the rest wait for the next tick).
 WRITER_CHECK_CHUNK = 64
@@ -124,6 +129,11 @@ class WorldSimulator(Node):
         if writer_check_s > 0:  # every topic once per writer_check_s, a chunk at a time
             ticks = -(-len(self.writer_watch.topics) // WRITER_CHECK_CHUNK)
             self.create_timer(float(writer_check_s) / ticks, self._check_writers)
+        self.reask_s = seconds_param(values, "reask_s", 0.0, " (0 = never)")
+        self._step_observations: dict[int, str] = {}
+        self._last_reask = 0.0
+        if self.reask_s > 0:
+            self.create_timer(min(self.reask_s, 1.0) / 4, self._reask)
         self._last_metrics = time.monotonic()
         self._heartbeat = self.create_timer(self.heartbeat_s / 2, self._beat)
         self.get_logger().info(f"{sc.robots} robots on {grid.name} ({grid.height}x{grid.width}), {sc.steps} steps, "
@@ -157,11 +167,24 @@ class WorldSimulator(Node):
             self.get_logger().info(f"step {c.step}: still waiting for robot(s) {missing[:20]}"
                                    f"{' ...' if len(missing) > 20 else ''} (deadline 0 waits forever)")
 
+    def _reask(self) -> None:
+        c = self.coordinator.collector
+        now = time.monotonic()
+        if not c.is_open or self.coordinator.phase != "collecting" or now - self._last_reask < self.reask_s:
+            return
+        self._last_reask = now
+        for robot, text in self._step_observations.items():
+            if robot not in c.moved:
+                self.obs_pubs[robot].publish(String(data=text))
+                self.coordinator.reasked += 1
+
     def _begin_step(self, deadline_s=None) -> None:
         self._step_began = time.monotonic()
         out = self.coordinator.begin_step(self._step_began, deadline_s)
         for robot, text in out.goals:
             self.goal_pubs[robot].publish(String(data=text))
+        self._step_observations = dict(out.observations)
+        self._last_reask = self._step_began
         for robot, text in out.observations:
             self.obs_pubs[robot].publish(String(data=text))
         if self._deadline_timer is not None and deadline_s is None:
