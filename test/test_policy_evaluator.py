@@ -74,7 +74,9 @@ def test_onnx_equals_torch(tmp_path):
 
 @pytest.mark.parametrize("runtime", ["numpy", "onnx"])
 def test_rows_do_not_depend_on_the_batch(tmp_path, runtime):
-    """act() evaluates one robot, act_batch() all of them: they must decide alike."""
+    """act() evaluates one robot, act_batch() all of them: they must decide alike. Up to float
+    rounding: BLAS may sum a row in another order for another batch size (measured with numpy's
+    OpenBLAS on an AMD EPYC: differences ~1e-8, none on the Intel Xeon of earlier runs)."""
     _random_net(tmp_path, filters=16)
     if runtime == "onnx":
         pytest.importorskip("onnxruntime")
@@ -84,10 +86,11 @@ def test_rows_do_not_depend_on_the_batch(tmp_path, runtime):
         export_onnx(tmp_path / "net.pt", tmp_path / "net.onnx")
     ev = Evaluator(tmp_path / ("net.npz" if runtime == "numpy" else "net.onnx"), runtime)
     x = _features(64, seed=5)
-    full, _ = ev.evaluate(x)
+    full, full_values = ev.evaluate(x)
     for lo, hi in ((0, 1), (5, 6), (3, 11), (40, 64)):
-        part, _ = ev.evaluate(x[lo:hi])
-        np.testing.assert_array_equal(part, full[lo:hi])
+        part, values = ev.evaluate(x[lo:hi])
+        np.testing.assert_allclose(part, full[lo:hi], rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(values, full_values[lo:hi], rtol=1e-5, atol=1e-6)
 
 
 def test_shipped_weights_are_found_through_the_package(tmp_path, monkeypatch):

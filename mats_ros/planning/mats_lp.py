@@ -193,8 +193,9 @@ class MatsLpPlanner:
                   deadline: Optional[float] = None) -> list[int]:
         """All robots' moves, their trees advanced in lockstep with one evaluator call per round.
 
-        Decides exactly as ``act`` for a row-wise deterministic evaluator (without a time
-        budget). Anytime mode: when every planner has the same ``time_budget_ms``, the ``n``
+        Decides exactly as ``act`` for a row-wise deterministic evaluator, without a time budget
+        (the numpy runtime is one up to float rounding: BLAS may sum a row in another order for
+        another batch size, which changes a decision only where two children tie that closely). Anytime mode: when every planner has the same ``time_budget_ms``, the ``n``
         trees share ``n * time_budget_ms`` of wall time, the time ``n`` one-by-one searches
         would take, and all stop at that instant (so the budget is per robot-step on average,
         and the batched network calls buy more expansions than ``n`` separate searches).
