@@ -11,7 +11,7 @@ import pytest
 from mats_ros.core.grid import GridMap
 from mats_ros.core.maps import parse_pogema_text
 from mats_ros.core.observation import Observation
-from mats_ros.planning.congestion import CongestionPaths, SeenCounts, compute_static_penalty, static_penalty
+from mats_ros.core.congestion import CongestionPaths, SeenCounts, compute_static_penalty, static_penalty
 
 # Two routes from (0, 0) to (0, 6): the top row (6 steps) and round the bottom (10 steps).
 RING = "......." "\n" ".#####." "\n" "......."

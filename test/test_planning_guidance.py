@@ -20,7 +20,7 @@ from mats_ros.core.maps import load_map, parse_pogema_text
 from mats_ros.core.observation import Observation
 from mats_ros.core.world import LifelongWorld
 from mats_ros.eval.runner import planner_rng
-from mats_ros.planning.congestion import CongestionPaths
+from mats_ros.core.congestion import CongestionPaths
 from mats_ros.planning.evaluators import ShortestPathEvaluator
 from mats_ros.planning.imdp import Imdp, MapContext
 from mats_ros.planning.mats_lp import MatsLpPlanner, config_from_options

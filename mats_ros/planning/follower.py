@@ -1,8 +1,8 @@
 """``follower`` and ``follower-ct``: Follower-style planners (a congestion-aware path, re-planned
 every step, and a local rule or policy that follows it).
 
-Every step a robot (1) adds the robots it sees to its :class:`~.congestion.SeenCounts` (cleared
-on a new goal), (2) re-plans its path to the goal by :class:`~.congestion.CongestionPaths` A*
+Every step a robot (1) adds the robots it sees to its :class:`~mats_ros.core.congestion.SeenCounts` (cleared
+on a new goal), (2) re-plans its path to the goal by :class:`~mats_ros.core.congestion.CongestionPaths` A*
 (entry cost = static penalty + ``dynamic_weight`` * seen count), (3) takes the next path cell as
 its subgoal and acts toward it:
 
@@ -39,13 +39,14 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from ..core.actions import MOVES
+from ..core.congestion import SeenCounts, subgoal_on_path
 from ..core.config import config_from_dict
 from ..core.distances import UNREACHABLE, CostToGo
 from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
 from ..policy.features import features_from_observations
-from .congestion import SeenCounts, shared_paths
 from .cost_tracer_planner import CostTracerConfig, CostTracerPlanner
+from .shared import shared_paths
 
 
 def _check_weight(label: str, value: Any) -> None:
@@ -186,10 +187,7 @@ class FollowerCTPlanner(CostTracerPlanner, _PathFollowing):
     def subgoal(self, observation: Observation) -> Cell:
         """Re-plan and return the subgoal: ``lookahead`` cells along the path (the goal if the
         path is shorter; the goal itself if it cannot be reached)."""
-        path = self._plan(observation)
-        if len(path) < 2:
-            return observation.goal
-        return path[min(self.follow_config.lookahead, len(path) - 1)]
+        return subgoal_on_path(self._plan(observation), observation.goal, self.follow_config.lookahead)
 
     def _inputs(self, observation: Observation) -> tuple[Cell, int]:
         """``(subgoal, d_best to pass)``: the ``d_best`` that makes the progress signal measure

@@ -26,7 +26,7 @@ goal); the network is not asked about it again. Then, by ``on_goal``:
   nothing more: ``d_best`` is 0); the network is asked about it as about anyone.
 
 Guidance (optional, :class:`Imdp` ``subgoals``): a robot may be steered toward a *subgoal* (a
-cell on a congestion-aware path, :mod:`.congestion`) instead of its goal. Its cost channel then
+cell on a congestion-aware path, :mod:`mats_ros.core.congestion`) instead of its goal. Its cost channel then
 points at the subgoal; by ``progress`` either its reward and ``d_best`` are measured on the
 subgoal distance too (``"subgoal"``: reaching a subgoal that is not its goal does not take it
 out of play, it just earns no more) or stay on its goal distance (``"goal"``). The centre cell's

@@ -9,7 +9,7 @@ Registered names:
 - ``mats-lp-no-proximal``: ablation, ``K = 1`` (only the planning robot branches).
 - ``mats-lp-congestion``: not in the paper, ``guidance = "congestion"``: the planning robot's
   IMDP target is the cell ``lookahead`` (3) ahead on a congestion-aware path it re-plans every
-  step from its own memory of seen robots (Follower's path layer, :mod:`.congestion`).
+  step from its own memory of seen robots (Follower's path layer, :mod:`mats_ros.core.congestion`).
 
 Config keys (CLI ``--planner-config`` / ROS parameters): every :class:`MatsLpConfig` field
 (``expansions``, ``time_budget_ms``, ``planning_agents``, ``c_puct``, ...), plus ``weights``
@@ -22,7 +22,7 @@ Memory: the planner keeps its own ``d_best`` (the smallest distance to the curre
 was assigned), reset when ``observation.goal_index`` changes, and for cycle breaking its last
 ``cycle_breaking`` observations (own cell and goal, the seen robots' cells and goals,
 ``d_best``); with ``guidance = "congestion"`` also its counts of robots seen per cell since its
-goal was assigned (:class:`~.congestion.SeenCounts`). Nothing else survives a step.
+goal was assigned (:class:`~mats_ros.core.congestion.SeenCounts`). Nothing else survives a step.
 """
 
 from __future__ import annotations
@@ -38,10 +38,10 @@ from ..core.config import config_from_dict
 from ..core.distances import CostToGo
 from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
-from .congestion import SeenCounts, shared_paths
+from ..core.congestion import SeenCounts, subgoal_on_path
 from .imdp import Imdp, MapContext, imdp_robots
 from .mcts import Evaluator, MatsLpConfig, SearchResult, SituationCache, run_lockstep, search, search_coroutine
-from .shared import map_memo, shared_evaluator
+from .shared import map_memo, shared_evaluator, shared_paths
 
 
 def shared_contexts(grid: GridMap, cost_to_go: CostToGo | None, obs_radius: int) -> tuple[MapContext, dict]:
@@ -137,7 +137,7 @@ class MatsLpPlanner:
         counts = self.seen.update(observation)
         path = self.paths.path(observation.position, observation.goal, counts, c.dynamic_weight)
         self.last_path = path
-        own = path[min(c.lookahead, len(path) - 1)] if len(path) >= 2 else observation.goal
+        own = subgoal_on_path(path, observation.goal, c.lookahead)
         self.last_subgoal = own
         subgoals: list[Optional[Cell]] = [own]
         for cell, goal in robots[1:]:

@@ -125,7 +125,7 @@ class MatsLpConfig:
             paper: its goal; the cost channel and the progress reward are BFS distances to it)
             or ``congestion`` (Follower's path layer, from this robot's own observations only:
             it counts the robots it has seen per cell since its goal was assigned, re-plans a
-            :class:`~.congestion.CongestionPaths` A* path every decision, entry cost static
+            :class:`~mats_ros.core.congestion.CongestionPaths` A* path every decision, entry cost static
             penalty + ``dynamic_weight`` * seen count, and steers toward the path cell
             ``lookahead`` ahead, as ``follower-ct`` does for the policy alone).
         lookahead: with ``congestion``, how many path cells ahead the subgoal lies (1 = the next

@@ -5,6 +5,7 @@ planner built with a fresh object decides exactly as with the shared one.
 
 - :func:`shared_evaluator`: one :class:`~mats_ros.policy.evaluator.Evaluator` per
   ``(weights, runtime)``.
+- :func:`shared_paths`: one :class:`~mats_ros.core.congestion.CongestionPaths` per map.
 - :func:`map_memo`: one object per ``(owner, key)``, the owner a map or a distance cache
   (compared by identity, held while it is among the 8 most recent owners).
 """
@@ -13,6 +14,9 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from typing import Any, Callable, Optional, TypeVar
+
+from ..core.congestion import CongestionPaths
+from ..core.grid import GridMap
 
 T = TypeVar("T")
 
@@ -48,3 +52,9 @@ def map_memo(owner: object, key: tuple, build: Callable[[], T]) -> T:
     if got is None:
         got = memo[key] = build()
     return got
+
+
+def shared_paths(grid: GridMap) -> CongestionPaths:
+    """One :class:`~mats_ros.core.congestion.CongestionPaths` per map object (its heuristic
+    cache serves every robot of the map)."""
+    return map_memo(grid, ("congestion-paths",), lambda: CongestionPaths(grid))

@@ -37,8 +37,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..core.congestion import CongestionPaths
 from ..core.distances import CostToGo
-from .expert import ExpertConfig, expert_probs
+from .expert import ExpertConfig
 from .features import FeatureContext
 from .network import CostTracerNet, NetworkConfig, check_window_fits
 from .ppo import gae, imitation_loss, ppo_loss
@@ -180,7 +181,7 @@ def load_network(path: str | Path) -> CostTracerNet:
 
 class _WorldPickler(pickle.Pickler):
     """Pickles a :class:`VecEnv` without what its maps determine: cost-to-go fields and feature
-    contexts become references rebuilt on load (a few MB of caches per world otherwise, ~0.5 MB
+    contexts (and guided training's congestion paths) become references rebuilt on load (a few MB of caches per world otherwise, ~0.5 MB
     left for 16 worlds), and the generator it shares with the trainer becomes the trainer's."""
 
     def __init__(self, file: io.BytesIO, rng: np.random.Generator):
@@ -194,6 +195,8 @@ class _WorldPickler(pickle.Pickler):
             return ("cost_to_go", obj.grid, obj.cache_size)
         if isinstance(obj, FeatureContext):
             return ("features", obj.grid, obj.radius, obj.cost_to_go, obj.normalisation)
+        if isinstance(obj, CongestionPaths):
+            return ("paths", obj.grid, obj.cache_size)
         return None
 
 
@@ -214,6 +217,8 @@ class _WorldUnpickler(pickle.Unpickler):
             elif kind == "features":
                 _, grid, radius, ctg, normalisation = pid
                 self._built[key] = FeatureContext(grid, radius, ctg, all_goals=True, normalisation=normalisation)
+            elif kind == "paths":
+                self._built[key] = CongestionPaths(pid[1], cache_size=pid[2])
             else:
                 raise pickle.UnpicklingError(f"unknown reference {kind!r} in the checkpoint's worlds")
         return self._built[key]
@@ -320,6 +325,7 @@ class Trainer:
         dones = np.empty((t_len, b), dtype=bool)
         targets = np.zeros((t_len, b, 5), dtype=np.float32) if imitation else None
         goals0 = env.goals_reached
+        env.progress = self.steps / cfg.total_steps  # the density curriculum's position
         share = self._expert_share() if imitation else 0.0
         for t in range(t_len):
             env.features(out=obs[t])
@@ -330,9 +336,7 @@ class Trainer:
             u = self.rng.random((b, 1))
             a = (u > np.cumsum(probs, 1)).sum(1).clip(0, 4)
             if imitation:
-                for e, slot in enumerate(env.envs):
-                    w = slot.world
-                    targets[t, e * n:(e + 1) * n] = expert_probs(slot.ctx, w.positions, w.goals, self.rng, cfg.expert)
+                targets[t] = env.expert_targets(self.rng, cfg.expert)
                 driven = np.repeat(self.rng.random(cfg.env.num_envs) < share, n)
                 tp = targets[t].astype(np.float64)
                 ea = (self.rng.random((b, 1)) > np.cumsum(tp, 1)).sum(1).clip(0, 4)

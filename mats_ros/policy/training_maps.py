@@ -3,6 +3,11 @@
 Map sizes scale with the number of robots so that robots occupy a chosen fraction of the free
 cells (``robot_density``, drawn per map). None of the evaluation maps is drawn here by name:
 random maps use seeds ``>= 10_000`` and warehouses are randomised shelf layouts.
+
+The benchmark-like scenes (:func:`sample_scene_map`, :data:`SCENE_ROBOTS`) are the evaluation's
+kinds of map drawn with its generators but other seeds: the paper's warehouse itself (the
+instances differ: their seeds are drawn ``>= TRAINING_SEED_MIN`` by the caller), and 17-21 cell
+``scatter``/``wallmaze`` maps of seeds ``>= TRAINING_SEED_MIN`` (the benchmark's are 0-9).
 """
 
 from __future__ import annotations
@@ -12,9 +17,30 @@ import math
 import numpy as np
 
 from ..core.grid import GridMap
-from ..core.maps import maze_map, random_map
+from ..core.maps import (benchmark_maze_params, benchmark_random_params, maze_map, random_map, scatter_map,
+                         wall_maze_map, warehouse_map)
 
 FAMILIES = ("random", "maze1", "maze2", "warehouse")
+#: Benchmark-like scenes and their benchmark robot counts ``(fewest, most)``: the warehouse at
+#: 96-192 robots (its 192 start cells), the 17-21 cell random and maze maps at 64.
+SCENE_ROBOTS = {"warehouse": (96, 192), "scatter": (64, 64), "wallmaze": (64, 64)}
+#: The smallest map or instance seed training draws (evaluation uses 0-9).
+TRAINING_SEED_MIN = 10_000
+
+
+def sample_scene_map(scene: str, rng: np.random.Generator) -> GridMap:
+    """The map of one benchmark-like scene (:data:`SCENE_ROBOTS`): ``warehouse`` is the paper's
+    33x46 map; ``scatter`` / ``wallmaze`` are drawn by the benchmark's generators
+    (:func:`~mats_ros.core.maps.benchmark_random_params`, ``benchmark_maze_params``) with a seed
+    ``>= TRAINING_SEED_MIN`` from ``rng``."""
+    if scene == "warehouse":
+        return warehouse_map()
+    seed = int(rng.integers(TRAINING_SEED_MIN, 2**31 - 1))
+    if scene == "scatter":
+        return scatter_map(*benchmark_random_params(seed), seed)
+    if scene == "wallmaze":
+        return wall_maze_map(*benchmark_maze_params(seed), seed)
+    raise ValueError(f"unknown scene {scene!r}; known: {', '.join(SCENE_ROBOTS)}")
 
 
 def sample_map(family: str, robots: int, robot_density: float, rng: np.random.Generator) -> GridMap:

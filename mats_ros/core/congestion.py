@@ -16,6 +16,10 @@ Three parts, all on one map's 4-connected free cells, cells ``(row, col)``:
   every cell to the goal (one Dijkstra from the goal per goal, cached), admissible and
   consistent because the dynamic part is never negative.
 
+Used by the planners (``follower``, ``follower-ct``, ``mats-lp-congestion``; one
+:class:`CongestionPaths` per map through :func:`mats_ros.planning.shared.shared_paths`) and by
+guided training (:mod:`mats_ros.policy.vec_env`), hence in ``core``: numpy/scipy only.
+
 Costs are in "penalised steps": each step costs the entered cell's penalty (>= 1), so a path's
 cost is at least its length in steps.
 """
@@ -30,9 +34,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra, shortest_path
 
-from ..core.grid import Cell, GridMap
-from ..core.observation import Observation
-from .shared import map_memo
+from .grid import Cell, GridMap
+from .observation import Observation
 
 #: Cost of a cell that cannot reach the goal (obstacles included) in a static-cost field.
 UNREACHABLE_COST = np.inf
@@ -289,6 +292,13 @@ class CongestionPaths:
         return total
 
 
-def shared_paths(grid: GridMap) -> CongestionPaths:
-    """One :class:`CongestionPaths` per map object (its heuristic cache serves every robot)."""
-    return map_memo(grid, ("congestion-paths",), lambda: CongestionPaths(grid))
+def subgoal_on_path(path: Sequence[Cell], goal: Cell, lookahead: int) -> Cell:
+    """The guided target of a robot: the cell ``lookahead`` (``>= 1``) steps along ``path``
+    (its start first, as :meth:`CongestionPaths.path` returns it), the path's last cell when it
+    is shorter, and ``goal`` itself when the path has no step (``[]``: unreachable, or
+    ``[start]``: already there). What ``mats-lp-congestion`` steers its IMDP root toward and
+    what guided training (:mod:`mats_ros.policy.vec_env`) points the cost channel at."""
+    if len(path) < 2:
+        return (int(goal[0]), int(goal[1]))
+    r, c = path[min(int(lookahead), len(path) - 1)]
+    return (int(r), int(c))
