@@ -49,6 +49,21 @@ def _minutes(seconds: float) -> str:
     return f"{seconds / 60:.1f} min"
 
 
+def _scenes_text(env: dict[str, Any]) -> str:
+    """The worlds of a stage: map families and density, or scenes, curriculum and guidance."""
+    if env.get("scenes"):
+        lo, hi = env["curriculum"]
+        text = (f"scenes {', '.join(env['scenes'])} (benchmark robot counts x {lo:g} -> {hi:g} over the first "
+                f"{env.get('curriculum_ramp', 1.0):g} of the stage)")
+    else:
+        text = (f"maps {', '.join(env['families'])}, "
+                f"robot density {env['robot_density'][0]:g}-{env['robot_density'][1]:g}")
+    if env.get("guidance", "none") != "none":
+        text += (f"; guidance {env['guidance']} (lookahead {env['lookahead']}, dynamic weight "
+                 f"{env['dynamic_weight']:g})")
+    return text
+
+
 def card_text(out: Path, plan: dict[str, Any], results: Sequence[dict[str, Any]]) -> str:
     import torch
 
@@ -78,6 +93,11 @@ def card_text(out: Path, plan: dict[str, Any], results: Sequence[dict[str, Any]]
     if plan.get("steps"):
         budget += f"; `--steps {plan['steps']:,d}` scaled the recipe's stages"
     lines.append(f"- Budget: {budget}.")
+    shipped = plan.get("from_shipped")
+    if shipped:
+        lines.append(f"- Started from the shipped weights (`--from-shipped`): stages up to {shipped['through']} "
+                     f"were not trained here; {shipped['through']}'s weights are `{shipped['weights']}` "
+                     f"(copied to `{shipped['through']}/shipped.pt`).")
     lines += ["", "## Commands", ""]
     for s in plan["sessions"]:
         lines.append(f"- {s['started']}: `{s['command']}`")
@@ -106,8 +126,7 @@ def card_text(out: Path, plan: dict[str, Any], results: Sequence[dict[str, Any]]
                      f"clip {c['clip']:g}, {c['epochs']} epoch(s), batch {c['batch_size']}, entropy "
                      f"{c['entropy_coef']:g}, GAE {c['gae_lambda']:g}, rollout {c['rollout']} x "
                      f"{c['env']['num_envs']} envs x {c['env']['agents']} robots; "
-                     f"maps {', '.join(c['env']['families'])}, "
-                     f"robot density {c['env']['robot_density'][0]:g}-{c['env']['robot_density'][1]:g}. "
+                     f"{_scenes_text(c['env'])}. "
                      f"Config `{s['name']}/config.json`, log `{s['name']}/log.csv`.")
     h = plan["heldout"]
     lines += ["", f"Held-out goals/step: the policy alone (sampled, seed {h['seed']}) on {', '.join(h['maps'])}, "

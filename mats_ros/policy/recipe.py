@@ -1,11 +1,24 @@
 """Multi-stage training recipes. The default, ``costtracer``, is the shipped weights' recipe.
 
+Shipped recipes (``mats-ros train --recipe NAME``): ``costtracer`` (the default; stages 1-2 of
+the shipped weights) and ``costtracer-dense`` (issue 13: the same stages 1-2, then ``stage3``,
+PPO on the guided input of ``mats-lp-congestion`` in benchmark-like dense scenes with a density
+curriculum; ``recipes/costtracer-dense/recipe.json`` says why it is a recipe of its own).
+
 A recipe is a JSON file (the default lives in the package: ``recipes/costtracer/recipe.json``)::
 
     {"name": "costtracer", "description": "...",
      "heldout": {HeldOutConfig fields},                     # optional, see .heldout
      "stages": [{"name": "stage1", "config": "stage1.json", "note": "..."},
-                {"name": "stage2", "config": "stage2.json", "init_from": "stage1"}]}
+                {"name": "stage2", "config": "stage2.json", "init_from": "stage1"}],
+     "shipped_through": "stage2"}                           # optional
+
+``shipped_through`` names the stage whose final weights the package ships
+(``mats_ros/policy/weights/costtracer.pt``). A run started with ``from_shipped``
+(``mats-ros train --from-shipped``) does not train that stage and the ones before it: they are
+recorded as done (``stopped_by`` ``"shipped weights"``, their recipe steps, no wall time) and the
+next stage starts from a copy of the shipped weights (``<stage>/shipped.pt``); ``--steps`` then
+scales only the stages that run.
 
 ``config`` is a :class:`~.train.TrainConfig` (a file next to the recipe, or the fields inline);
 its ``total_steps`` is the stage's length in agent-steps and must be a whole number of updates
@@ -76,6 +89,7 @@ class Recipe:
     description: str = ""
     heldout: HeldOutConfig = field(default_factory=HeldOutConfig)
     source: str = ""
+    shipped_through: str = ""
 
     @property
     def total_steps(self) -> int:
@@ -90,7 +104,7 @@ def is_recipe(data: Any) -> bool:
 def recipe_from_dict(data: dict[str, Any], base_dir: Path | None = None, source: str = "") -> Recipe:
     """Build and check a recipe; errors name the stage and field. ``base_dir`` resolves config files."""
     where = source or "recipe"
-    known = {"name", "description", "heldout", "stages"}
+    known = {"name", "description", "heldout", "stages", "shipped_through"}
     bad = sorted(set(data) - known)
     if bad:
         raise ValueError(f"{where}: unknown recipe field(s): {', '.join(bad)}")
@@ -138,12 +152,21 @@ def recipe_from_dict(data: dict[str, Any], base_dir: Path | None = None, source:
         heldout = HeldOutConfig.from_dict(data.get("heldout", {}))
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{where}: {exc}") from None
-    return Recipe(str(data.get("name", "recipe")), tuple(stages), str(data.get("description", "")), heldout, source)
+    shipped = data.get("shipped_through", "")
+    if shipped and shipped not in [s.name for s in stages]:
+        raise ValueError(f"{where}: shipped_through {shipped!r} is not a stage")
+    return Recipe(str(data.get("name", "recipe")), tuple(stages), str(data.get("description", "")), heldout, source,
+                  shipped)
 
 
 def load_recipe(path: str | Path | None = None) -> Recipe:
-    """A recipe file; ``None`` = the package's default recipe."""
-    path = Path(path) if path is not None else recipe_path()
+    """A recipe file; ``None`` = the package's default recipe; a name without ``/`` and
+    ``.json`` = that shipped recipe (:func:`recipe_path`)."""
+    if path is None:
+        path = recipe_path()
+    elif isinstance(path, str) and "/" not in path and not path.endswith(".json"):
+        path = recipe_path(path)
+    path = Path(path)
     data = read_document(path, "json")
     if not is_recipe(data):
         raise ValueError(f"{path}: not a recipe (no 'stages')")
@@ -216,11 +239,32 @@ def stage_budget_minutes(total_minutes: float, used_s: float, remaining_steps: S
 # ---------------------------------------------------------------------------- plan
 
 def make_plan(recipe: Recipe, steps: int | None = None, minutes: float | None = None,
-              seed: int | None = None) -> dict[str, Any]:
-    """The resolved plan of a run (stored as ``plan.json``): every stage's full config."""
+              seed: int | None = None, from_shipped: bool = False,
+              shipped_weights: str | Path | None = None) -> dict[str, Any]:
+    """The resolved plan of a run (stored as ``plan.json``): every stage's full config.
+
+    ``from_shipped``: skip the recipe's stages up to ``shipped_through`` (module docstring),
+    starting from ``shipped_weights`` (default: the package's ``costtracer.pt``)."""
     if minutes is not None and not minutes > 0:
         raise ValueError(f"--minutes must be positive, got {minutes}")
-    cfgs = [s.config for s in recipe.stages] if steps is None else scale_to_steps(recipe, steps)
+    skip = 0
+    shipped: dict[str, Any] | None = None
+    if from_shipped:
+        if not recipe.shipped_through:
+            raise ValueError(f"--from-shipped: recipe {recipe.name!r} names no shipped_through stage")
+        skip = [s.name for s in recipe.stages].index(recipe.shipped_through) + 1
+        if skip == len(recipe.stages):
+            raise ValueError(f"--from-shipped: recipe {recipe.name!r} has no stage after {recipe.shipped_through}")
+        if shipped_weights is None:
+            from .evaluator import shipped_weights as package_weights
+
+            shipped_weights = package_weights(suffix=".pt")
+        shipped = {"through": recipe.shipped_through, "weights": str(Path(shipped_weights).resolve())}
+    if steps is None:
+        cfgs = [s.config for s in recipe.stages]
+    else:
+        cfgs = [s.config for s in recipe.stages[:skip]] + scale_to_steps(replace(recipe, stages=recipe.stages[skip:]),
+                                                                         steps)
     if seed is not None:
         cfgs = [replace(c, seed=seed + i) for i, c in enumerate(cfgs)]
     total = sum(c.total_steps for c in cfgs)
@@ -232,7 +276,12 @@ def make_plan(recipe: Recipe, steps: int | None = None, minutes: float | None = 
         if minutes is not None:
             entry["planned_minutes"] = round(minutes * cfg.total_steps / total, 3)
         stages.append(entry)
+    if shipped is not None and minutes is not None:
+        run_total = sum(c.total_steps for c in cfgs[skip:])
+        for entry, cfg in zip(stages, cfgs):
+            entry["planned_minutes"] = round(minutes * cfg.total_steps / run_total, 3) if entry in stages[skip:] else 0.0
     return {"recipe": recipe.name, "source": recipe.source, "description": recipe.description,
+            "from_shipped": shipped,
             "steps": steps, "minutes": minutes, "seed": seed, "total_steps": total,
             "heldout": json.loads(json.dumps(recipe.heldout.to_dict())), "stages": stages, "sessions": []}
 
@@ -306,6 +355,7 @@ class RecipeRun:
 
         torch.set_num_threads(max(1, self.threads))
         stages = self.plan["stages"]
+        self._record_shipped()
         results: list[dict[str, Any]] = []
         for i, st in enumerate(stages):
             name = st["name"]
@@ -359,6 +409,29 @@ class RecipeRun:
         self._ship(results)
         write_card(self.out, self.plan, results)
         return results
+
+    def _record_shipped(self) -> None:
+        """With ``from_shipped``: the ``done.json`` of every stage up to the shipped one (the
+        last with a copy of the shipped weights), unless written already."""
+        shipped = self.plan.get("from_shipped")
+        if not shipped:
+            return
+        import shutil
+
+        for st in self.plan["stages"]:
+            sdir = self.out / st["name"]
+            last = st["name"] == shipped["through"]
+            if self.done(st["name"]) is None:
+                sdir.mkdir(parents=True, exist_ok=True)
+                if last:
+                    shutil.copyfile(shipped["weights"], sdir / "shipped.pt")
+                result = {"name": st["name"], "steps": st["config"]["total_steps"], "updates": 0, "wall_s": 0.0,
+                          "stopped_by": "shipped weights", "budget_minutes": 0,
+                          "bc_steps_run": st["config"]["bc_steps"], "weights": "shipped.pt" if last else "",
+                          "heldout": None, "shipped_from": shipped["weights"], "finished": utc_now()}
+                (sdir / "done.json").write_text(json.dumps(result, indent=2) + "\n")
+            if last:
+                break
 
     def _ship(self, results: list[dict[str, Any]]) -> None:
         from .ship import ship

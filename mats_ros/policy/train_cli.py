@@ -3,6 +3,9 @@
 - ``mats-ros train --out DIR``: the shipped weights' recipe (:mod:`.recipe`, package data
   ``recipes/costtracer/``): stage 1 cloning + PPO, stage 2 from stage 1 with the ``centre``
   normalisation, cloning + PPO; checkpoints per stage, ``DIR/CARD.md``, ``DIR/costtracer.*``.
+- ``--recipe NAME``: a shipped recipe instead of the default (``costtracer-dense``: issue 13's
+  guided dense stage 3 after stages 1-2); ``--from-shipped`` skips the stages the shipped
+  weights already are (the recipe's ``shipped_through``) and starts from those weights.
 - ``--config FILE``: a recipe file (has ``stages``) or one :class:`~.train.TrainConfig` (JSON or
   YAML), which trains into ``DIR`` itself as before (``DIR/checkpoint.pt`` ...).
 - ``--resume``: continues ``DIR/plan.json`` (a recipe run: the stage that was running, from its
@@ -39,6 +42,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, default=None,
                         help="a recipe JSON (with 'stages') or one TrainConfig JSON/YAML; default: the shipped "
                              "weights' recipe")
+    parser.add_argument("--recipe", default=None,
+                        help="a shipped recipe by name (mats_ros/policy/recipes/: costtracer, the default; "
+                             "costtracer-dense)")
+    parser.add_argument("--from-shipped", action="store_true",
+                        help="skip the recipe's stages up to its shipped_through stage and start from the "
+                             "shipped weights (costtracer-dense: only stage3 runs)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
 
@@ -119,10 +128,11 @@ def _run_recipe(args: argparse.Namespace, out: Path, data: dict | None, base: Pa
             raise CliError(str(exc))
     else:
         try:
-            recipe = load_recipe() if data is None else recipe_from_dict(data, base, str(args.config))
-            plan = make_plan(recipe, steps=args.steps, minutes=args.minutes, seed=args.seed)
+            recipe = load_recipe(args.recipe) if data is None else recipe_from_dict(data, base, str(args.config))
+            plan = make_plan(recipe, steps=args.steps, minutes=args.minutes, seed=args.seed,
+                             from_shipped=args.from_shipped)
             run = RecipeRun.start(plan, out, _command(args), progress=not args.no_progress, threads=args.threads)
-        except (ValueError, FileExistsError) as exc:
+        except (ValueError, FileExistsError, FileNotFoundError) as exc:
             raise CliError(str(exc))
     results = run.run()
     print(json.dumps({"out": str(out), "recipe": run.plan["recipe"],
@@ -137,7 +147,9 @@ def _check_same_recipe(out: Path, data: dict, base: Path | None, source: str) ->
 
     held = json.loads((out / "plan.json").read_text())
     try:
-        again = make_plan(recipe_from_dict(data, base, source), steps=held.get("steps"), seed=held.get("seed"))
+        shipped = held.get("from_shipped") or {}
+        again = make_plan(recipe_from_dict(data, base, source), steps=held.get("steps"), seed=held.get("seed"),
+                          from_shipped=bool(shipped), shipped_weights=shipped.get("weights"))
     except ValueError as exc:
         raise CliError(str(exc))
     for key in ("name", "init_from", "config"):
@@ -215,6 +227,12 @@ def _dispatch(args: argparse.Namespace, out: Path) -> int:
     from .train import TrainConfig
 
     try:
+        if args.recipe is not None and args.config is not None:
+            raise CliError("give --recipe NAME or --config FILE, not both")
+        if args.from_shipped and args.resume:
+            raise CliError("--from-shipped starts a run; --resume continues one as planned")
+        if args.from_shipped and args.config is not None and not is_recipe(_read_mapping(args.config)):
+            raise CliError("--from-shipped needs a recipe (with stages and shipped_through)")
         if args.resume and (out / "plan.json").exists():
             data = _read_mapping(args.config) if args.config is not None else None
             if data is not None and not is_recipe(data):

@@ -11,7 +11,8 @@ Scenes (:class:`EnvConfig`): ``families`` draws one map per slot sized for ``N``
 ``robot_density`` (:mod:`.training_maps`, the shipped recipe). ``scenes`` instead draws the
 benchmark's kinds of scene (:data:`SCENE_ROBOTS`): the 33x46 warehouse with 96-192 robots and
 17-21 cell ``scatter``/``wallmaze`` maps with 64, at a share of those counts that rises linearly
-over the stage from ``curriculum[0]`` to ``curriculum[1]`` (the density curriculum; the share is
+over the first ``curriculum_ramp`` of the stage from ``curriculum[0]`` to ``curriculum[1]`` (the
+density curriculum; the share is
 set by the trainer through :attr:`VecEnv.progress`, the fraction of the stage done). A slot is
 filled with such worlds until its ``N`` rows are used (no world holds fewer than
 :data:`MIN_ROBOTS` or more than its scene's benchmark count). Map and instance seeds are drawn ``>= TRAINING_SEED_MIN`` (10,000), so no
@@ -81,6 +82,8 @@ class EnvConfig:
         curriculum: with ``scenes``, ``(start, end)`` share of the scenes' benchmark robot counts
             at the start and the end of the stage (linear in between; ``(1, 1)``: the benchmark's
             counts throughout), each in ``(0, 1]``.
+        curriculum_ramp: the fraction of the stage (``(0, 1]``) over which the share rises from
+            ``curriculum[0]`` to ``curriculum[1]``; it stays at ``curriculum[1]`` after.
         guidance: ``"none"`` (the cost channel points at the goal) or ``"congestion"`` (at the
             subgoal on the robot's congestion-aware path; the module docstring).
         lookahead: with ``congestion``, how many path cells ahead the target lies (``>= 1``;
@@ -98,6 +101,7 @@ class EnvConfig:
     normalisation: str = DEFAULT_NORMALISATION
     scenes: tuple[str, ...] = ()
     curriculum: tuple[float, float] = (1.0, 1.0)
+    curriculum_ramp: float = 1.0
     guidance: str = "none"
     lookahead: int = 3
     dynamic_weight: float = 1.0
@@ -113,6 +117,8 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.scenes must be distinct names of {tuple(SCENE_ROBOTS)}, got {self.scenes!r}")
         if len(self.curriculum) != 2 or not all(0.0 < x <= 1.0 for x in self.curriculum):
             raise ValueError(f"EnvConfig.curriculum must be two shares in (0, 1], got {self.curriculum!r}")
+        if not 0.0 < self.curriculum_ramp <= 1.0:
+            raise ValueError(f"EnvConfig.curriculum_ramp must be in (0, 1], got {self.curriculum_ramp!r}")
         if self.scenes and self.agents < MIN_ROBOTS:
             raise ValueError(f"EnvConfig.agents must be >= {MIN_ROBOTS} with scenes (a slot's rows), got {self.agents!r}")
         if self.normalisation not in NORMALISATIONS:
@@ -221,7 +227,7 @@ class VecEnv:
     def robot_share(self) -> float:
         """The share of the scenes' benchmark robot counts worlds drawn now get."""
         lo, hi = self.config.curriculum
-        return lo + (hi - lo) * min(1.0, max(0.0, float(self.progress)))
+        return lo + (hi - lo) * min(1.0, max(0.0, float(self.progress)) / self.config.curriculum_ramp)
 
     def _shared(self, grid: GridMap) -> tuple[GridMap, CostToGo, FeatureContext, CongestionPaths | None]:
         cfg = self.config
