@@ -24,9 +24,9 @@ follows. A new goal resets ``d_best`` to the distance to the new goal. Guidance 
 the reward: it is the far goal's, the task the planner is measured on.
 
 Guidance ``"congestion"`` (the input ``mats-lp-congestion`` gives the network at its IMDP root):
-after every step (and when a world starts) each robot adds the other robots in its own
-``(2R+1) x (2R+1)`` view to its :class:`~mats_ros.core.congestion.SeenCounts`-style memory
-(cleared when its goal changes), re-plans its :class:`~mats_ros.core.congestion.CongestionPaths`
+after every step (and when a world starts) each robot adds its own observation
+(:meth:`LifelongWorld.observe`) to its :class:`~mats_ros.core.congestion.SeenCounts` (cleared
+when its goal changes), re-plans its :class:`~mats_ros.core.congestion.CongestionPaths`
 path (entry cost static + ``dynamic_weight`` x seen count) and takes the cell ``lookahead`` along
 it as its target (:func:`~mats_ros.core.congestion.subgoal_on_path`). Its cost channel then
 points at the target and the centre's progress signal keeps measuring its stagnation toward the
@@ -44,7 +44,7 @@ import numpy as np
 
 from collections import OrderedDict
 
-from ..core.congestion import CongestionPaths, subgoal_on_path
+from ..core.congestion import CongestionPaths, SeenCounts, subgoal_on_path
 from ..core.distances import CostToGo
 from ..core.grid import GridMap
 from ..core.instances import InstanceError, make_instance
@@ -142,8 +142,7 @@ class EnvSlot:
 
     Attributes (guidance ``"congestion"``; else ``targets`` is the goals and ``feature_d_best``
     is ``d_best``):
-        seen: ``float64 [n, H, W]`` sightings per robot and cell since its goal was assigned.
-        goal_index: ``int64 [n]`` the goal count each robot's memory belongs to.
+        memory: per robot its :class:`~mats_ros.core.congestion.SeenCounts` (the planner's).
         targets: ``int64 [n, 2]`` the cell each robot's cost channel points at.
         feature_d_best: ``int64 [n]`` the ``d_best`` its features get (module docstring).
     """
@@ -158,9 +157,7 @@ class EnvSlot:
         self.lookahead = int(lookahead)
         self.dynamic_weight = float(dynamic_weight)
         n = world.num_agents
-        if paths is not None:
-            self.seen = np.zeros((n,) + world.grid.shape, dtype=np.float64)
-            self.goal_index = np.asarray(world.goals_reached, dtype=np.int64).copy()
+        self.memory = [SeenCounts(world.grid.shape) for _ in range(n)] if paths is not None else []
         self.targets = world.goals
         self.feature_d_best = self.d_best
         self.guide()
@@ -173,6 +170,11 @@ class EnvSlot:
     def num_agents(self) -> int:
         return self.world.num_agents
 
+    @property
+    def seen(self) -> np.ndarray:
+        """``float64 [n, H, W]`` every robot's sightings per cell since its goal was assigned."""
+        return np.stack([m.counts for m in self.memory]) if self.memory else np.zeros((0,) + self.grid.shape)
+
     def guide(self) -> None:
         """Update memories and targets from the current positions (once per world state)."""
         if self.paths is None:
@@ -180,18 +182,11 @@ class EnvSlot:
             return
         w = self.world
         pos, goals = w.positions, w.goals
-        index = np.asarray(w.goals_reached, dtype=np.int64)
-        self.seen[index != self.goal_index] = 0.0  # a new goal: a fresh memory
-        self.goal_index = index.copy()
-        r = w.obs_radius
-        diff = np.abs(pos[:, None, :] - pos[None, :, :]).max(axis=2)
-        np.fill_diagonal(diff, r + 1)
-        who, other = np.nonzero(diff <= r)
-        self.seen[who, pos[other, 0], pos[other, 1]] += 1.0
         targets = np.empty_like(pos)
-        for i, (p, g) in enumerate(zip(pos.tolist(), goals.tolist())):
-            path = self.paths.path(tuple(p), tuple(g), self.seen[i], self.dynamic_weight)
-            targets[i] = subgoal_on_path(path, g, self.lookahead)
+        for i, (memory, o) in enumerate(zip(self.memory, w.observe())):
+            counts = memory.update(o)
+            path = self.paths.path(o.position, o.goal, counts, self.dynamic_weight)
+            targets[i] = subgoal_on_path(path, o.goal, self.lookahead)
         guided = (targets != goals).any(axis=1)
         d_goal = self.ctx.distances(pos, goals).astype(np.int64)
         d_target = self.ctx.distances(pos, targets).astype(np.int64)
