@@ -131,3 +131,21 @@ def test_recipe_flags_refuse_what_they_cannot_do(tmp_path, capsys, argv, message
 
     assert cli_main(["train", "--out", str(tmp_path / "run"), "--no-progress", *argv]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_shipped_stages_are_recorded_with_the_cloning_they_ran_and_the_command_names_the_flags(tmp_path):
+    from mats_ros.policy.recipe import RecipeRun
+    from mats_ros.policy.train_cli import _command, add_arguments
+
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    args = parser.parse_args(["--out", "runs/d", "--recipe", "costtracer-dense", "--from-shipped", "--minutes", "190"])
+    assert _command(args) == "mats-ros train --out runs/d --recipe costtracer-dense --from-shipped --minutes 190"
+    run = RecipeRun(make_plan(load_recipe("costtracer-dense"), from_shipped=True), tmp_path, progress=False)
+    run._record_shipped()
+    # the shipped card: cloning ran 5,005,312 and 1,507,328 agent-steps (whole updates of 8,192)
+    assert [run.done(s)["bc_steps_run"] for s in ("stage1", "stage2")] == [5_005_312, 1_507_328]
+    assert [run.done(s)["steps"] for s in ("stage1", "stage2")] == [10_788_864, 14_180_352]
+    assert run.done("stage3") is None and (tmp_path / "stage2" / "shipped.pt").exists()

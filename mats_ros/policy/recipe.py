@@ -427,7 +427,7 @@ class RecipeRun:
                     shutil.copyfile(shipped["weights"], sdir / "shipped.pt")
                 result = {"name": st["name"], "steps": st["config"]["total_steps"], "updates": 0, "wall_s": 0.0,
                           "stopped_by": "shipped weights", "budget_minutes": 0,
-                          "bc_steps_run": st["config"]["bc_steps"], "weights": "shipped.pt" if last else "",
+                          "bc_steps_run": _whole_updates(st["config"]["bc_steps"], st["config"]), "weights": "shipped.pt" if last else "",
                           "heldout": None, "shipped_from": shipped["weights"], "finished": utc_now()}
                 (sdir / "done.json").write_text(json.dumps(result, indent=2) + "\n")
             if last:
@@ -453,6 +453,13 @@ class _Null:
 
     def flush(self) -> None:
         pass
+
+
+def _whole_updates(n: int, config: dict[str, Any]) -> int:
+    """``n`` agent-steps rounded up to whole updates of ``config`` (cloning runs while
+    ``steps < bc_steps``, so it ends on the first update at or past it)."""
+    unit = config["rollout"] * config["env"]["num_envs"] * config["env"]["agents"]
+    return -(-int(n) // unit) * unit
 
 
 def _bc_steps_run(log_path: Path) -> int:

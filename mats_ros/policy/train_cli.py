@@ -83,8 +83,12 @@ def _command(args: argparse.Namespace) -> str:
     from .recipe import command_line
 
     argv = ["--out", str(args.out)]
+    if args.recipe is not None:
+        argv += ["--recipe", args.recipe]
     if args.config is not None:
         argv += ["--config", str(args.config)]
+    if args.from_shipped:
+        argv.append("--from-shipped")
     if args.resume:
         argv.append("--resume")
     for flag, value in (("--steps", args.steps), ("--minutes", args.minutes), ("--seed", args.seed)):
