@@ -94,7 +94,7 @@ def test_two_stage_run_killed_in_stage_2_resumes_in_stage_2(tmp_path):
     assert [int(r["update"]) for r in rows2] == list(range(1, 49))
     assert [int(r["steps"]) for r in rows2] == list(range(64, 3073, 64))
     assert rows2[:c_updates] == stage2_before
-    assert float(rows2[c_updates]["wall_s"]) >= killed["wall"]
+    assert float(rows2[c_updates]["wall_s"]) >= killed["wall"] - 0.05  # the clock goes on (the log rounds to 0.1 s)
     assert [r["phase"] for r in rows2].count("bc") == 4  # 256 steps of cloning, not repeated
     final2 = torch.load(out / "stage2" / "checkpoint.pt", map_location="cpu", weights_only=False)
     assert (final2["steps"], final2["updates"], final2["normalisation"]) == (3072, 48, "centre")
