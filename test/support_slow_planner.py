@@ -45,7 +45,11 @@ _EVALUATOR = None
 def make_slow(grid, robot, config, rng, cost_to_go=None):
     global _EVALUATOR
     _EVALUATOR = _EVALUATOR or SlowEvaluator()
-    return MatsLpPlanner(grid, robot, config_from_options(dict(config)), rng, cost_to_go, evaluator=_EVALUATOR)
+    # no evaluation cache: every expansion calls the slow network, so a 250-expansion search of
+    # 8 robots in lockstep needs >= 250 * SLOW_EVAL_S = 1 s whatever the machine (with the fleet
+    # cache, repeated situations made 250 expansions fit a 0.3 s deadline on a fast CPU)
+    options = {"cache": "off", **dict(config)}
+    return MatsLpPlanner(grid, robot, config_from_options(options), rng, cost_to_go, evaluator=_EVALUATOR)
 
 
 def main() -> int:

@@ -71,3 +71,29 @@ def test_expert_prefers_the_shortest_path_and_avoids_walls():
     for i in range(len(pos)):
         if tuple(nxt[i]) not in occupied or acts[i] == 0:
             assert d_next[i] <= d_here[i]
+
+
+def test_a_checkpoint_written_before_slots_and_guidance_resumes_the_same():
+    """Training worlds pickled by the code of 2026-12-16 (``VecEnv.envs``, slots without the
+    guidance attributes) unpickle into slots and step exactly as the worlds they were."""
+    import copy
+    import pickle
+
+    cfg = EnvConfig(num_envs=2, agents=8, episode_length=16)
+    env = VecEnv(cfg, np.random.default_rng(3))
+    twin = copy.deepcopy(env)
+    old = {k: v for k, v in env.__dict__.items() if k not in ("slots", "progress", "_maps")}
+    old["envs"] = [slot[0] for slot in env.slots]
+    for world in old["envs"]:
+        for name in ("rows", "paths", "lookahead", "dynamic_weight", "memory", "targets", "feature_d_best"):
+            world.__dict__.pop(name)
+    legacy = VecEnv.__new__(VecEnv)
+    legacy.__dict__.update(old)
+    restored = pickle.loads(pickle.dumps(legacy))
+    assert [w.rows for w in restored.envs] == [0, 8] and restored.progress == 0.0
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # past an episode end: fresh worlds are drawn alike too
+        actions = rng.integers(0, 5, size=cfg.num_envs * cfg.agents)
+        np.testing.assert_array_equal(restored.features(), twin.features())
+        for a, b in zip(restored.step(actions), twin.step(actions)):
+            np.testing.assert_array_equal(a, b)

@@ -162,6 +162,15 @@ class EnvSlot:
         self.feature_d_best = self.d_best
         self.guide()
 
+    def __setstate__(self, state: dict) -> None:
+        """Unpickle, also a slot of a checkpoint written before guidance existed (no guidance)."""
+        self.__dict__.update(state)
+        for name, default in (("rows", 0), ("paths", None), ("lookahead", 3), ("dynamic_weight", 1.0),
+                              ("memory", [])):
+            self.__dict__.setdefault(name, default)
+        if "targets" not in self.__dict__:
+            self.guide()
+
     @property
     def grid(self):
         return self.world.grid
@@ -210,6 +219,17 @@ class VecEnv:
         self.goals_reached = 0  # over the whole life of the VecEnv
         self.steps_done = 0
 
+    def __setstate__(self, state: dict) -> None:
+        """Unpickle, also a checkpoint written before slots (one world per slot in ``envs``)."""
+        if "slots" not in state:
+            state = dict(state)
+            state["slots"] = [[env] for env in state.pop("envs")]
+            for e, slot in enumerate(state["slots"]):
+                slot[0].rows = e * state["config"].agents
+            state.setdefault("progress", 0.0)
+            state.setdefault("_maps", OrderedDict())
+        self.__dict__.update(state)
+
     @property
     def envs(self) -> list[EnvSlot]:
         """Every world, in row order (one per slot with ``families``)."""
@@ -242,8 +262,11 @@ class VecEnv:
     def _world(self, grid: GridMap, robots: int, rows: int) -> EnvSlot | None:
         cfg = self.config
         grid, ctg, ctx, paths = self._shared(grid)
+        # scenes reuse the evaluation's maps (the warehouse): their instance seeds stay clear of its
+        # 0-9; the families' draw is the shipped recipe's, unchanged (its runs reproduce bit for bit)
+        seed = int(self.rng.integers(TRAINING_SEED_MIN, 2**31 - 1)) if cfg.scenes else int(self.rng.integers(2**31 - 1))
         try:
-            inst = make_instance(grid, robots, int(self.rng.integers(TRAINING_SEED_MIN, 2**31 - 1)),
+            inst = make_instance(grid, robots, seed,
                                  obs_radius=cfg.obs_radius, cost_to_go=ctg)
         except InstanceError:
             return None
