@@ -15,19 +15,16 @@ import numpy as np
 import pytest
 
 from mats_ros.core.distances import CostToGo
-from mats_ros.core.instances import make_instance
 from mats_ros.core.maps import load_map, parse_pogema_text
 from mats_ros.core.observation import Observation
-from mats_ros.core.world import LifelongWorld
-from mats_ros.eval.runner import planner_rng
 from mats_ros.core.congestion import CongestionPaths
 from mats_ros.planning.evaluators import ShortestPathEvaluator
 from mats_ros.planning.imdp import Imdp, MapContext
 from mats_ros.planning.mats_lp import MatsLpPlanner, config_from_options
 from mats_ros.planning.mcts import MatsLpConfig
-from mats_ros.planning.protocol import act_all
 from mats_ros.planning.registry import make_planner, planner_names
 from mats_ros.policy.features import progress_signal
+from test_planning_mats_lp import trajectory  # the same fleet loop, unguided there
 
 # 3 x 7: a short way along the top row, a long way round the bottom
 RING = "......." "\n" ".#####." "\n" "......."
@@ -114,20 +111,8 @@ def test_guide_others_static_gives_the_other_robots_their_static_path_subgoal():
 @pytest.mark.parametrize("options", [{}, {"guide_others": "static"}, {"progress": "goal"}])
 def test_guided_lockstep_batch_decides_exactly_as_act(options):
     grid = load_map("random-16-15-1")
-    runs = []
-    for batched in (False, True):
-        ctg = CostToGo(grid)
-        world = LifelongWorld(make_instance(grid, 10, 3), 6, 5, ctg)
-        cfg = MatsLpConfig(expansions=25, guidance="congestion", **options)
-        planners = [MatsLpPlanner(grid, i, cfg, planner_rng(3, i), ctg, evaluator=ShortestPathEvaluator())
-                    for i in range(10)]
-        out = [world.positions.copy()]
-        while not world.done:
-            o = world.observe()
-            acts = act_all(planners, o) if batched else [p.act(x) for p, x in zip(planners, o)]
-            world.step(np.asarray(acts))
-            out.append(world.positions.copy())
-        runs.append(np.stack(out))
+    cfg = MatsLpConfig(expansions=25, guidance="congestion", **options)
+    runs = [trajectory(grid, 10, 3, 6, cfg, batched)[0] for batched in (False, True)]
     np.testing.assert_array_equal(runs[0], runs[1])
     assert (runs[0][-1] != runs[0][0]).any()
 

@@ -8,10 +8,8 @@ checkpoint and the card, and a SIGKILL inside it is resumed from its last checkp
 
 import json
 import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -21,6 +19,7 @@ torch = pytest.importorskip("torch")
 from mats_ros.policy.network import CostTracerNet, NetworkConfig  # noqa: E402
 from mats_ros.policy.recipe import load_recipe, make_plan, recipe_from_dict  # noqa: E402
 from mats_ros.policy.train import load_network, save_weights  # noqa: E402
+from test_policy_train_recipe import kill_once_written  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY_NET = {"filters": 4, "hidden": 8}
@@ -88,14 +87,7 @@ def test_a_tiny_dense_stage_from_shipped_weights_checkpoints_writes_the_card_and
     proc = subprocess.Popen([sys.executable, "-c", _RUN, str(recipe_file), str(out), str(shipped)], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     ckpt = out / "dense" / "checkpoint.pt"
-    deadline = time.monotonic() + 120
-    while not ckpt.exists():
-        assert proc.poll() is None, "the run ended before the dense stage wrote a checkpoint: " + proc.stderr.read().decode()
-        assert time.monotonic() < deadline, "no dense checkpoint within 120 s"
-        time.sleep(0.005)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    proc.stderr.close()
+    kill_once_written(proc, ckpt, "the dense stage")
     killed = torch.load(ckpt, map_location="cpu", weights_only=False)
     assert 0 < killed["steps"] < 192 * 16 and killed["steps"] == 192 * killed["updates"]
     base_done = json.loads((out / "base" / "done.json").read_text())

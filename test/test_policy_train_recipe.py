@@ -55,21 +55,27 @@ def _env():
     return dict(os.environ, PYTHONPATH=str(ROOT))
 
 
+def kill_once_written(proc: subprocess.Popen, path: Path, what: str, timeout_s: float = 120.0) -> None:
+    """SIGKILL a training process (stderr piped) as soon as ``path`` (its first checkpoint of
+    ``what``) exists; fails if the process ends first or nothing is written in ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not path.exists():
+        assert proc.poll() is None, f"the run ended before {what} wrote a checkpoint: " + proc.stderr.read().decode()
+        assert time.monotonic() < deadline, f"no {what} checkpoint within {timeout_s:.0f} s"
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    proc.stderr.close()
+    assert proc.returncode == -signal.SIGKILL
+
+
 def test_two_stage_run_killed_in_stage_2_resumes_in_stage_2(tmp_path):
     recipe = tmp_path / "tiny.json"
     recipe.write_text(json.dumps(TINY))
     out = tmp_path / "run"
     proc = subprocess.Popen(_train_cmd(out, recipe), env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     first_ckpt = out / "stage2" / "checkpoint.pt"
-    deadline = time.monotonic() + 120
-    while not first_ckpt.exists():
-        assert proc.poll() is None, "the run ended before stage 2 wrote a checkpoint: " + proc.stderr.read().decode()
-        assert time.monotonic() < deadline, "no stage-2 checkpoint within 120 s"
-        time.sleep(0.005)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    proc.stderr.close()
-    assert proc.returncode == -signal.SIGKILL
+    kill_once_written(proc, first_ckpt, "stage 2")
 
     killed = torch.load(first_ckpt, map_location="cpu", weights_only=False)
     c_steps, c_updates = killed["steps"], killed["updates"]
