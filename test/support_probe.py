@@ -8,8 +8,9 @@ the world only when the flood really reaches the planner.
 receives as one line on stdout, for SECONDS, and ``{"matched": true}`` once the world's writer is
 in the graph (a test then starts the planners, so no step passes unseen).
 ``python support_probe.py replay ROBOT STEP SECONDS``: reads ``/robot_<ROBOT>/observation`` and,
-0.3 s after the observation of step STEP came, publishes the very same payload once more (what
-the world does when it asks again); prints ``{"replayed": STEP}``; runs for SECONDS.
+from 0.3 s after the observation of step STEP came, publishes that very payload again every
+0.5 s (what the world does when it asks again; a planner that has not answered yet takes it as
+the observation itself); prints ``{"replayed": STEP}`` at the first; runs for SECONDS.
 """
 
 from __future__ import annotations
@@ -63,21 +64,23 @@ def main() -> int:
 
             topic = topics.robot_topic(robot, "observation")
             pub = node.create_publisher(String, topic, qos.LATCHED)
-            state = {"text": None, "at": 0.0, "done": False}
+            state = {"text": None, "next": 0.0, "count": 0}
 
             def on_obs(msg):
                 try:
-                    seen_step = json.loads(msg.data).get("step")
+                    body = json.loads(msg.data)
                 except ValueError:
                     return
-                if seen_step == step and state["text"] is None:
-                    state["text"], state["at"] = msg.data, time.monotonic() + 0.3
+                if isinstance(body, dict) and body.get("step") == step and state["text"] is None:
+                    state["text"], state["next"] = msg.data, time.monotonic() + 0.3
 
             def tick():
-                if state["text"] is not None and not state["done"] and time.monotonic() >= state["at"]:
-                    state["done"] = True
+                if state["text"] is not None and time.monotonic() >= state["next"]:
+                    state["next"] = time.monotonic() + 0.5
                     pub.publish(String(data=state["text"]))
-                    print(json.dumps({"replayed": step}), flush=True)
+                    state["count"] += 1
+                    if state["count"] == 1:
+                        print(json.dumps({"replayed": step}), flush=True)
 
             node.create_subscription(String, topic, on_obs, qos.LATCHED_READER)
             node.create_timer(0.02, tick)

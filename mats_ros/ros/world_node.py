@@ -172,6 +172,8 @@ class WorldSimulator(Node):
         now = time.monotonic()
         if not c.is_open or self.coordinator.phase != "collecting" or now - self._last_reask < self.reask_s:
             return
+        if c.step_deadline_s > 0 and c.open_for(now) + self.reask_s / 4 >= c.step_deadline_s:
+            return  # the step closes before an answer could come back
         self._last_reask = now
         for robot, text in self._step_observations.items():
             if robot not in c.moved:
