@@ -141,7 +141,9 @@ def main() -> None:
     ap.add_argument("--map", default="warehouse")
     ap.add_argument("--processes", type=int, help="planner processes (default: as mats-ros fleet picks)")
     ap.add_argument("--deadline", type=float, default=0.0, help="the world's step deadline in s (0 = wait for all)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, nargs="+", default=[0],
+                    help="instance seeds; with several, each robot count also gets the ratio of the seeds' mean "
+                         "throughputs (one anytime episode is noisy: its trees' sizes follow the machine's timing)")
     ap.add_argument("--planner-config", type=json.loads, default={}, metavar="JSON",
                     help="planner options as a JSON object, for the fleet and the in-process baseline")
     ap.add_argument("--json", action="store_true")
@@ -149,23 +151,31 @@ def main() -> None:
     args = ap.parse_args()
     rows = []
     for n in args.robots:
-        rows.append(bench(n, args.steps, args.planner, args.map, args.processes, args.deadline, seed=args.seed,
-                          planner_config=args.planner_config))
-        rows[-1]["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-        if args.out:
-            with open(args.out, "a") as f:
-                f.write(json.dumps(rows[-1]) + "\n")
+        for seed in args.seed:
+            rows.append(bench(n, args.steps, args.planner, args.map, args.processes, args.deadline, seed=seed,
+                              planner_config=args.planner_config))
+            rows[-1]["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+            if args.out:
+                with open(args.out, "a") as f:
+                    f.write(json.dumps(rows[-1]) + "\n")
     if args.json:
         print(json.dumps(rows, indent=1))
         return
-    print(f"{'robots':>6} {'procs':>5} {'budget ms':>9} {'expansions':>10} {'missed':>6} {'wall ms/step':>12} "
+    print(f"{'robots':>6} {'seed':>4} {'procs':>5} {'budget ms':>9} {'expansions':>10} {'missed':>6} {'wall ms/step':>12} "
           f"{'CPU ms/robot-step':>17} {'throughput':>10} {'in-proc thr.':>12} {'ratio':>6} {'total s':>7}")
     for r in rows:
         budget = "-" if r["budget_ms_per_robot_median"] is None else f"{r['budget_ms_per_robot_median']:.1f}"
-        print(f"{r['robots']:>6} {r['planner_processes']:>5} {budget:>9} {r['expansions_median']:>10} "
+        print(f"{r['robots']:>6} {r['seed']:>4} {r['planner_processes']:>5} {budget:>9} {r['expansions_median']:>10} "
               f"{r['missed_after_step0']:>6} {r['wall_ms_per_step_median']:>12} {r['cpu_ms_per_robot_step_median']:>17} "
               f"{r['throughput']:>10.4f} {r['in_process_throughput']:>12.4f} {r['throughput_ratio']!s:>6} "
               f"{r['total_wall_s']:>7}")
+    for n in args.robots:
+        mine = [r for r in rows if r["robots"] == n]
+        if len(mine) > 1:
+            fleet = statistics.mean(r["throughput"] for r in mine)
+            alone = statistics.mean(r["in_process_throughput"] for r in mine)
+            print(f"{n} robots, seeds {' '.join(str(r['seed']) for r in mine)}: mean throughput over DDS {fleet:.4f}, "
+                  f"in process {alone:.4f}, ratio {fleet / alone:.4f}")
     for r in rows:
         print("  " + r["command"])
 
