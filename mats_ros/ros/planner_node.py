@@ -111,7 +111,7 @@ class PlannerNode(Node):
         self.grid: Optional[GridMap] = None
         self.planner = None
         self.pending: Optional[str] = None  # the latest observation that came before its map
-        self.outbox: Optional[String] = None
+        self.outbox: Optional[tuple[int, String]] = None  # (step, message) not published yet
         self._outbox_lock = threading.Lock()
         self.last_move: Optional[tuple[int, String]] = None  # (step, message) last published
         self.resent = 0
@@ -247,17 +247,16 @@ class PlannerNode(Node):
         see our writer while ours does not see its reader yet (:meth:`flush` retries)."""
         text = encode_move(self.robot, d.step, d.action, d.decision_ms, d.expansions, d.budget_ms, self.key)
         with self._outbox_lock:
-            self.outbox = String(data=text)
-            self._outbox_step = d.step
+            self.outbox = (d.step, String(data=text))
         self.flush()
 
     def flush(self) -> None:
         with self._outbox_lock:
             if self.outbox is None or self.move_pub.get_subscription_count() == 0:
                 return
-            msg, self.outbox = self.outbox, None
-            self.last_move = (self._outbox_step, msg)
-        self.move_pub.publish(msg)
+            move, self.outbox = self.outbox, None
+            self.last_move = move
+        self.move_pub.publish(move[1])
 
     def _resend(self, step: int) -> None:
         """The world published step ``step``'s observation again: it has no move from this robot
