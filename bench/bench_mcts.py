@@ -1,5 +1,8 @@
 """Decision cost of MATS-LP: CPU ms per robot-step at 250 expansions, next to CostTracer alone.
 
+``--planner`` picks the MATS-LP variant timed (default ``mats-lp``, the paper's;
+``mats-lp-congestion`` adds the congestion-aware path it re-plans per robot and step).
+
 For each instance: the world is advanced ``--warmup`` steps with mats-lp at 25 expansions (a
 typical mid-episode state of a searching fleet; greedy warm-ups pile robots into jams), then
 ``--steps`` steps are decided by mats-lp (``act_batch``, the lockstep path the runner uses;
@@ -9,7 +12,7 @@ mats-lp's time into network (evaluator), features, IMDP simulation and tree book
 rest), measured with timers around those calls. Also: evaluations and cache hits per decision.
 
     nice -n 10 python bench/bench_mcts.py [--steps 8] [--warmup 32] [--single]
-        [--instances warehouse:128,maze-25-1-0:32]
+        [--instances warehouse:128,maze-25-1-0:32] [--planner mats-lp-congestion]
 """
 
 from __future__ import annotations
@@ -100,11 +103,11 @@ def bench_instance(name: str, n: int, args) -> dict:
     cfg = {"expansions": args.expansions}
     if args.tree is not None:
         cfg["tree"] = args.tree
-    mats = [make_planner("mats-lp", grid, i, cfg, planner_rng(args.seed, i), ctg) for i in range(n)]
+    mats = [make_planner(args.planner, grid, i, cfg, planner_rng(args.seed, i), ctg) for i in range(n)]
     tracer = [make_planner("cost-tracer", grid, i, {}, planner_rng(args.seed, i), ctg) for i in range(n)]
     if args.single:
         # a fresh fleet: the batched run must not warm this one's cache
-        single = [make_planner("mats-lp", grid, i, {**cfg, "cache": "robot"}, planner_rng(args.seed, i), CostToGo(grid))
+        single = [make_planner(args.planner, grid, i, {**cfg, "cache": "robot"}, planner_rng(args.seed, i), CostToGo(grid))
                   for i in range(n)]
     timers = Timers()
     evaluator = mats[0].evaluator
@@ -165,6 +168,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=8, help="measured steps per instance")
     ap.add_argument("--warmup", type=int, default=32, help="mats-lp@25-expansion steps before measuring")
     ap.add_argument("--expansions", type=int, default=250)
+    ap.add_argument("--planner", default="mats-lp", help="the MATS-LP variant timed (e.g. mats-lp-congestion)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tree", choices=("auto", "c", "python"), default=None,
                     help="search tree implementation (default: the config's, auto = C when built)")
@@ -172,7 +176,7 @@ def main() -> None:
     ap.add_argument("--instances", type=parse_instances, default=list(INSTANCES),
                     help="MAP:ROBOTS,... (default: " + ",".join(f"{m}:{n}" for m, n in INSTANCES) + ")")
     args = ap.parse_args()
-    print(f"mats-lp {args.expansions} expansions, median CPU ms per robot-step over {args.steps} steps "
+    print(f"{args.planner} {args.expansions} expansions, median CPU ms per robot-step over {args.steps} steps "
           f"(after {args.warmup} warm-up steps), one process, tree {tree_name(args.tree)}")
     head = (f"{'instance':18s} {'mats-lp':>8s} {'single':>8s} {'c-tracer':>8s}  "
             f"{'net%':>5s} {'feat%':>5s} {'sim%':>5s} {'tree%':>5s}  {'evals':>6s} {'hits':>6s} {'imdp n':>6s}")
