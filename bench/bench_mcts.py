@@ -12,7 +12,7 @@ mats-lp's time into network (evaluator), features, IMDP simulation and tree book
 rest), measured with timers around those calls. Also: evaluations and cache hits per decision.
 
     nice -n 10 python bench/bench_mcts.py [--steps 8] [--warmup 32] [--single]
-        [--instances warehouse:128,maze-25-1-0:32] [--planner mats-lp-congestion]
+        [--instances warehouse:128,maze-25-1-0:32] [--planner mats-lp-congestion] [--option imdp_radius=4]
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from mats_ros.core.distances import CostToGo
 from mats_ros.core.instances import make_instance
 from mats_ros.core.maps import load_map
 from mats_ros.core.world import LifelongWorld
+from mats_ros.eval.bench_cli import planner_config
 from mats_ros.eval.runner import planner_rng
 from mats_ros.planning import imdp as imdp_mod
 from mats_ros.planning.protocol import act_all
@@ -100,7 +101,8 @@ def bench_instance(name: str, n: int, args) -> dict:
     # as in a real run, where one fleet's state is all the process holds.
     del warm
     gc.collect()
-    cfg = {"expansions": args.expansions}
+    cfg = planner_config(argparse.Namespace(expansions=args.expansions, time_budget_ms=None, planning_agents=None,
+                                            option=args.option))
     if args.tree is not None:
         cfg["tree"] = args.tree
     mats = [make_planner(args.planner, grid, i, cfg, planner_rng(args.seed, i), ctg) for i in range(n)]
@@ -169,6 +171,8 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=32, help="mats-lp@25-expansion steps before measuring")
     ap.add_argument("--expansions", type=int, default=250)
     ap.add_argument("--planner", default="mats-lp", help="the MATS-LP variant timed (e.g. mats-lp-congestion)")
+    ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                    help="another planner config field (JSON value), repeatable, as mats-ros bench's")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tree", choices=("auto", "c", "python"), default=None,
                     help="search tree implementation (default: the config's, auto = C when built)")
@@ -176,7 +180,8 @@ def main() -> None:
     ap.add_argument("--instances", type=parse_instances, default=list(INSTANCES),
                     help="MAP:ROBOTS,... (default: " + ",".join(f"{m}:{n}" for m, n in INSTANCES) + ")")
     args = ap.parse_args()
-    print(f"{args.planner} {args.expansions} expansions, median CPU ms per robot-step over {args.steps} steps "
+    opts = "".join(f", {o}" for o in args.option)
+    print(f"{args.planner} {args.expansions} expansions{opts}, median CPU ms per robot-step over {args.steps} steps "
           f"(after {args.warmup} warm-up steps), one process, tree {tree_name(args.tree)}")
     head = (f"{'instance':18s} {'mats-lp':>8s} {'single':>8s} {'c-tracer':>8s}  "
             f"{'net%':>5s} {'feat%':>5s} {'sim%':>5s} {'tree%':>5s}  {'evals':>6s} {'hits':>6s} {'imdp n':>6s}")
