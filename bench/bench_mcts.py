@@ -9,7 +9,8 @@ typical mid-episode state of a searching fleet; greedy warm-ups pile robots into
 ``--single`` adds the one-robot-at-a-time ``act`` path and checks both decide alike) and by
 cost-tracer, from the same states. Printed: the median over steps of CPU ms per robot-step, and the split of
 mats-lp's time into network (evaluator), features, IMDP simulation and tree bookkeeping (the
-rest), measured with timers around those calls. Also: evaluations and cache hits per decision.
+rest), measured with timers around those calls. Also: evaluations, cache hits, IMDP robots and
+expansions per decision (fewer than ``--expansions`` when a ``time_budget_ms`` option stops the search).
 
     nice -n 10 python bench/bench_mcts.py [--steps 8] [--warmup 32] [--single]
         [--instances warehouse:128,maze-25-1-0:32] [--planner mats-lp-congestion] [--option imdp_radius=4]
@@ -117,7 +118,7 @@ def bench_instance(name: str, n: int, args) -> dict:
     for p in mats:
         p.evaluator = timed
     ms_batch, ms_single, ms_tracer = [], [], []
-    evals, hits, robots = 0, 0, 0
+    evals, hits, robots, expanded = 0, 0, 0, 0
     total_cpu = 0.0
     try:
         for _ in range(args.steps):
@@ -130,6 +131,7 @@ def bench_instance(name: str, n: int, args) -> dict:
             evals += sum(p.last_result.evaluations for p in mats)
             hits += sum(p.last_result.cache_hits for p in mats)
             robots += sum(p.last_result.joint_actions.shape[1] for p in mats)
+            expanded += sum(p.last_result.expansions for p in mats)
             if args.single:
                 c0 = time.process_time()
                 single_acts = [p.act(o) for p, o in zip(single, obs)]
@@ -154,6 +156,7 @@ def bench_instance(name: str, n: int, args) -> dict:
         "evals": evals / decisions,
         "hits": hits / decisions,
         "imdp_robots": robots / decisions,
+        "expansions": expanded / decisions,
     }
 
 
@@ -184,14 +187,14 @@ def main() -> None:
     print(f"{args.planner} {args.expansions} expansions{opts}, median CPU ms per robot-step over {args.steps} steps "
           f"(after {args.warmup} warm-up steps), one process, tree {tree_name(args.tree)}")
     head = (f"{'instance':18s} {'mats-lp':>8s} {'single':>8s} {'c-tracer':>8s}  "
-            f"{'net%':>5s} {'feat%':>5s} {'sim%':>5s} {'tree%':>5s}  {'evals':>6s} {'hits':>6s} {'imdp n':>6s}")
+            f"{'net%':>5s} {'feat%':>5s} {'sim%':>5s} {'tree%':>5s}  {'evals':>6s} {'hits':>6s} {'imdp n':>6s} {'expand':>6s}")
     print(head)
     for name, n in args.instances:
         r = bench_instance(name, n, args)
         s = r["split"]
         print(f"{r['instance']:18s} {r['mats_lp_ms']:8.2f} {r['single_ms']:8.2f} {r['cost_tracer_ms']:8.3f}  "
               f"{s['network']:5.1f} {s['features']:5.1f} {s['simulation']:5.1f} {s['tree']:5.1f}  "
-              f"{r['evals']:6.1f} {r['hits']:6.1f} {r['imdp_robots']:6.2f}", flush=True)
+              f"{r['evals']:6.1f} {r['hits']:6.1f} {r['imdp_robots']:6.2f} {r['expansions']:6.1f}", flush=True)
 
 
 if __name__ == "__main__":

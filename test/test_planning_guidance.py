@@ -213,6 +213,10 @@ def test_the_default_is_the_papers_target_and_the_variant_is_registered():
     q = make_planner("mats-lp-congestion", grid, 0, {"expansions": "8", "lookahead": "2", "guide_others": "static"})
     assert (q.config.guidance, q.config.lookahead, q.config.guide_others, q.config.progress) == \
         ("congestion", 2, "static", "subgoal")
+    # the guided planner's IMDP is smaller than the paper's (radius 3, not 5); an option restores it
+    assert (MatsLpConfig().imdp_radius, q.config.imdp_radius) == (5, 3)
+    assert make_planner("mats-lp-congestion", grid, 0, {"imdp_radius": "5"}).config.imdp_radius == 5
+    assert make_planner("mats-lp", grid, 0, {}).config.imdp_radius == 5
     c = config_from_options({"guidance": "congestion", "dynamic_weight": "0.5", "progress": "goal"})
     assert (c.dynamic_weight, c.progress) == (0.5, "goal")
 

@@ -9,7 +9,9 @@ Registered names:
 - ``mats-lp-no-proximal``: ablation, ``K = 1`` (only the planning robot branches).
 - ``mats-lp-congestion``: not in the paper, ``guidance = "congestion"``: the planning robot's
   IMDP target is the cell ``lookahead`` (3) ahead on a congestion-aware path it re-plans every
-  step from its own memory of seen robots (Follower's path layer, :mod:`mats_ros.core.congestion`).
+  step from its own memory of seen robots (Follower's path layer, :mod:`mats_ros.core.congestion`),
+  and its IMDP holds the robots within ``imdp_radius = 3`` BFS steps (the paper's 5 costs 80 CPU
+  ms per decision at 192 robots, twice the budget, for no more throughput: docs/BENCHMARKS.md).
 
 Config keys (CLI ``--planner-config`` / ROS parameters): every :class:`MatsLpConfig` field
 (``expansions``, ``time_budget_ms``, ``planning_agents``, ``c_puct``, ...), plus ``weights``
@@ -248,9 +250,9 @@ _VARIANTS = {
     "mats-lp-random-policy": ({"policy": "random"},
                               "MATS-LP ablation: uniform priors and random-rollout values instead of CostTracer"),
     "mats-lp-no-proximal": ({"planning_agents": 1}, "MATS-LP ablation: only the planning robot branches (K = 1)"),
-    "mats-lp-congestion": ({"guidance": "congestion"},
+    "mats-lp-congestion": ({"guidance": "congestion", "imdp_radius": 3},
                            "MATS-LP steered toward a subgoal on a congestion-aware path re-planned every step "
-                           "from the robot's own sightings (Follower's path layer)"),
+                           "from the robot's own sightings (Follower's path layer); IMDP radius 3"),
 }
 
 
