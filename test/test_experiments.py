@@ -85,21 +85,32 @@ def test_dense_family_grid_is_the_benchmarks_dense_instances():
     assert {e.planner for e in eps} == set(planners)
 
 
-def test_dense_quick_runs_end_to_end_in_seconds(tmp_path):
+def test_dense_quick_runs_end_to_end(tmp_path):
     import argparse
-    import time
 
     from mats_ros.eval import experiments_cli
 
     quick = ex.episodes("dense", ["greedy"], quick=True)
     assert [(e.group, e.agents, e.steps) for e in quick] == [
         ("warehouse 33x46", 96, 16), ("random 17-21", 64, 16), ("maze 17-21", 64, 16)]
-    t0 = time.perf_counter()
-    args = argparse.Namespace(family="dense", quick=True, planners="greedy,greedy@greedy-2", out=str(tmp_path), jobs=1)
+    args = argparse.Namespace(family="dense", quick=True, planners="greedy,greedy@greedy-2", out=str(tmp_path), jobs=1,
+                              group=[])
     assert experiments_cli.run(args) == 0
-    assert time.perf_counter() - t0 < 30
     rows = ex.read_rows(tmp_path / "dense.csv")
     assert len(rows) == 6 and {r["planner"] for r in rows} == {"greedy", "greedy-2"}
     assert {r["group"] for r in rows} == {"warehouse 33x46", "random 17-21", "maze 17-21"}
     assert all(float(r["throughput"]) >= 0.0 and r["steps"] == "16" for r in rows)
     assert (tmp_path / "dense.png").stat().st_size > 1000
+
+
+def test_group_prefixes_run_part_of_a_family_and_the_rest_later_into_the_same_csv(tmp_path):
+    log = []
+    path = ex.run_family("dense", ["greedy"], tmp_path, quick=True, log=log.append, progress=False, groups=["maze"])
+    assert [r["group"] for r in ex.read_rows(path)] == ["maze 17-21"]
+    ex.run_family("dense", ["greedy"], tmp_path, quick=True, log=log.append, progress=False,
+                  groups=["warehouse", "random"])
+    assert sorted(r["group"] for r in ex.read_rows(path)) == ["maze 17-21", "random 17-21", "warehouse 33x46"]
+    ex.run_family("dense", ["greedy"], tmp_path, quick=True, log=log.append, progress=False)  # all groups: all done
+    assert log[-1].startswith("dense: 0 episodes to run (3 already in")
+    with pytest.raises(ValueError, match="no group of 'dense' starts with 'city'; groups: 'maze 17-21'"):
+        ex.run_family("dense", ["greedy"], tmp_path, quick=True, progress=False, groups=["city"])

@@ -207,11 +207,14 @@ def read_rows(path: Path) -> list[dict]:
 
 
 def run_family(family: str, planners: Sequence[str], out_dir: Path, quick: bool = False, jobs: int = 1,
-               log: Callable[[str], None] | None = None, progress: bool = True) -> Path:
+               log: Callable[[str], None] | None = None, progress: bool = True,
+               groups: Sequence[str] = ()) -> Path:
     """Run (or resume) a family; write ``<family>.csv``; return its path.
 
     ``log`` gets one line per episode (default: printed above the progress bar on stderr);
-    ``progress`` shows a bar with episodes done, rate and ETA (when stderr is a terminal).
+    ``progress`` shows a bar with episodes done, rate and ETA (when stderr is a terminal);
+    ``groups``: run only the episodes whose ``group`` starts with one of these prefixes (all when
+    empty); a prefix that matches no group of the family is refused (``ValueError``).
     """
     from ..core.progress import Progress
 
@@ -221,7 +224,15 @@ def run_family(family: str, planners: Sequence[str], out_dir: Path, quick: bool 
     csv_path = out_dir / f"{family}.csv"
     done_rows = read_rows(csv_path)
     done = {_row_key(r) for r in done_rows}
-    todo = [e for e in episodes(family, planners, quick)
+    grid = episodes(family, planners, quick)
+    if groups:
+        known = sorted({e.group for e in grid})
+        unmatched = [g for g in groups if not any(k.startswith(g) for k in known)]
+        if unmatched:
+            raise ValueError(f"no group of {family!r} starts with {', '.join(map(repr, unmatched))}; "
+                             f"groups: {', '.join(map(repr, known))}")
+        grid = [e for e in grid if any(e.group.startswith(g) for g in groups)]
+    todo = [e for e in grid
             if (e.family, e.map, e.agents, e.seed, parse_planner(e.planner).label, e.steps) not in done]
     total = len(todo) + len(done)
     bar = Progress(len(todo), family, unit="episode", force=False) if progress else None

@@ -23,6 +23,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    f"dense: {','.join(DENSE_PLANNERS)})")
     p.add_argument("--out", default="experiments", help="output directory (default: ./experiments)")
     p.add_argument("--jobs", type=int, default=1, help="episodes run in parallel processes (default 1)")
+    p.add_argument("--group", action="append", default=[], metavar="PREFIX",
+                   help="run only the episodes whose group (a table row: 'warehouse 33x46', 'maze 17-21', "
+                        "...) starts with PREFIX; repeatable. Another process may run the other groups "
+                        "into the same --out (rows are appended whole)")
 
 
 def split_planners(text: str) -> list[str]:
@@ -43,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         planners = list(family_planners(args.family))
     out = Path(args.out)
     try:
-        csv_path = run_family(args.family, planners, out, args.quick, args.jobs)
+        csv_path = run_family(args.family, planners, out, args.quick, args.jobs, groups=args.group)
         rows = [r for r in read_rows(csv_path) if r["family"] == args.family]
     except ValueError as exc:
         print(f"mats-ros experiment: {exc}", file=sys.stderr)
