@@ -10,8 +10,8 @@ Registered names:
 - ``mats-lp-congestion``: not in the paper, ``guidance = "congestion"``: the planning robot's
   IMDP target is the cell ``lookahead`` (3) ahead on a congestion-aware path it re-plans every
   step from its own memory of seen robots (Follower's path layer, :mod:`mats_ros.core.congestion`),
-  and its IMDP holds the robots within ``imdp_radius = 3`` BFS steps (the paper's 5 costs 80 CPU
-  ms per decision at 192 robots, twice the budget, for no more throughput: docs/BENCHMARKS.md).
+  and its IMDP holds the robots within ``imdp_radius = 3`` BFS steps (the paper's 5 does not fit
+  the decision budget at 192 robots and delivers no more: docs/BENCHMARKS.md).
 
 Config keys (CLI ``--planner-config`` / ROS parameters): every :class:`MatsLpConfig` field
 (``expansions``, ``time_budget_ms``, ``planning_agents``, ``c_puct``, ...), plus ``weights``
