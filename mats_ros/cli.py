@@ -15,6 +15,7 @@ SUBCOMMANDS = {
     "maps": ("mats_ros.eval.maps_cli", "list the built-in map families (or render one map)"),
     "train": ("mats_ros.policy.train_cli", "train the CostTracer policy with PPO on CPU"),
     "experiment": ("mats_ros.eval.experiments_cli", "run one of the paper's experiment families"),
+    "distill": ("mats_ros.eval.distill_cli", "collect MATS-LP's search targets and train a CostTracer toward them"),
     "fleet": ("mats_ros.ros.fleet_cli", "start the ROS 2 world simulator and planner processes"),
     "replay": ("mats_ros.viz.replay", "re-run a recorded episode (MCAP) through the rules and check it"),
     "render": ("mats_ros.viz.render_cli", "draw a recorded episode as an animated SVG or a PNG still"),

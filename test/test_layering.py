@@ -22,9 +22,10 @@ LAYERS = ("core", "policy", "planning", "eval", "ros", "viz")
 #: Packages that sit beside a layer: the fake warehouse fleet is a model over core only.
 SIBLINGS = {"fleets": "core"}
 TOP = len(LAYERS)  # cli.py
-#: The modules that may import torch at module level (training: the network, PPO, the trainer).
+#: The modules that may import torch at module level (training: the network, PPO, the trainer, distillation).
 TORCH_AT_MODULE_LEVEL = {"mats_ros.policy.network", "mats_ros.policy.ppo", "mats_ros.policy.train",
-                         "mats_ros.policy.heldout", "mats_ros.policy.recipe", "mats_ros.policy.train_progress"}
+                         "mats_ros.policy.heldout", "mats_ros.policy.recipe", "mats_ros.policy.train_progress",
+                         "mats_ros.policy.distill"}
 
 
 def module_name(path: Path) -> str:

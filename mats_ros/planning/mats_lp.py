@@ -24,7 +24,8 @@ Memory: the planner keeps its own ``d_best`` (the smallest distance to the curre
 was assigned), reset when ``observation.goal_index`` changes, and for cycle breaking its last
 ``cycle_breaking`` observations (own cell and goal, the seen robots' cells and goals,
 ``d_best``); with ``guidance = "congestion"`` also its counts of robots seen per cell since its
-goal was assigned (:class:`~mats_ros.core.congestion.SeenCounts`). Nothing else survives a step.
+goal was assigned (:class:`~mats_ros.core.congestion.SeenCounts`). Nothing else reaches the next
+decision (``last_result`` and ``last_model`` keep the last one for inspection and distillation).
 """
 
 from __future__ import annotations
@@ -100,6 +101,8 @@ class MatsLpPlanner:
         self._goal = None
         self.d_best: Optional[int] = None
         self.last_result: Optional[SearchResult] = None
+        #: the IMDP of the last decision (its root is what the search started from)
+        self.last_model: Optional[Imdp] = None
         self._recent: deque = deque(maxlen=max(config.cycle_breaking, 1))  # observations, for cycle_breaking
         self.cycles_broken = 0  # moves sampled because the observation recurred
         if config.guidance == "congestion":
@@ -126,10 +129,13 @@ class MatsLpPlanner:
         c = self.config
         if c.guidance == "shortest":
             self.last_subgoal = observation.goal
-            return Imdp.from_observation(self.map_ctx, observation, self.d_best, c.imdp_radius, c.reward, c.on_goal)
-        robots = imdp_robots(self.map_ctx, observation, c.imdp_radius)
-        return Imdp(self.map_ctx, robots, self.d_best, c.reward, c.on_goal, self._subgoals(observation, robots),
-                    c.progress)
+            model = Imdp.from_observation(self.map_ctx, observation, self.d_best, c.imdp_radius, c.reward, c.on_goal)
+        else:
+            robots = imdp_robots(self.map_ctx, observation, c.imdp_radius)
+            model = Imdp(self.map_ctx, robots, self.d_best, c.reward, c.on_goal, self._subgoals(observation, robots),
+                         c.progress)
+        self.last_model = model
+        return model
 
     def _subgoals(self, observation: Observation, robots: list[tuple[Cell, Cell]]) -> list[Optional[Cell]]:
         """Per IMDP robot its guided target (``guidance="congestion"``): for this robot the cell
