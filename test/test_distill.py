@@ -95,3 +95,21 @@ def test_distill_cli_writes_loadable_weights(tmp_path):
     assert probs.shape == (32, 5) and np.allclose(probs.sum(1), 1, atol=1e-5)
     record = json.loads((tmp_path / "w" / "distill.json").read_text())
     assert record["samples"] == 32 and len(record["epochs"]) == 2
+
+
+def test_the_shipped_distilled_weights_are_the_shipped_network_distilled():
+    """``costtracer-distilled`` loads by name, has the shipped network's size and features, and its
+    record names the data and the epoch kept (mats_ros/policy/weights/CARD.md)."""
+    from importlib import resources
+
+    from mats_ros.policy.evaluator import Evaluator
+
+    shipped, distilled = Evaluator(), Evaluator("costtracer-distilled")
+    assert (distilled.m, distilled.normalisation) == (shipped.m, shipped.normalisation)
+    record = json.loads(resources.files("mats_ros.policy").joinpath("weights", "distill_record.json").read_text())
+    assert record["samples"] == 73728 and len(record["data"]) == 3
+    kept = record["epochs"][record["kept_epoch"]]
+    assert kept["heldout_ce"] == min(e["heldout_ce"] for e in record["epochs"])
+    grid = load_map("random-16-20-1")
+    x = collect_episode(grid, 8, 2, 3, "mats-lp", {"expansions": 10})["features"].astype(np.float32)
+    assert not np.allclose(shipped.evaluate(x)[0], distilled.evaluate(x)[0])  # not a copy

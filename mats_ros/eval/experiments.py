@@ -47,7 +47,8 @@ DEFAULT_PLANNERS = ("greedy", "cost-tracer", "mats-lp")
 ABLATION_PLANNERS = ("cost-tracer", "mats-lp", "mats-lp-random-policy", "mats-lp-no-proximal",
                      "mats-lp:expansions=125", "mats-lp:expansions=500")
 DENSE_PLANNERS = ("mats-lp-congestion", "mats-lp", "cost-tracer", "follower",
-                  "follower-ct@follower-ct-la3:lookahead=3")
+                  "follower-ct@follower-ct-la3:lookahead=3",
+                  "follower-ct@follower-ct-la3-distilled:lookahead=3;weights=costtracer-distilled")
 CSV_FIELDS = ("family", "group", "map", "agents", "seed", "planner", "steps", "throughput", "goals_reached",
               "ms_per_decision", "wall_s")
 
