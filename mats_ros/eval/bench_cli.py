@@ -33,7 +33,15 @@ def planner_config(args: argparse.Namespace) -> dict:
     for key in ("expansions", "time_budget_ms", "planning_agents"):
         if getattr(args, key) is not None:
             config[key] = getattr(args, key)
-    for item in args.option:
+    config.update(parse_options(args.option))
+    return config
+
+
+def parse_options(items: list[str]) -> dict:
+    """``["KEY=VALUE", ...]`` -> ``{KEY: value}``, each value read as JSON when it parses, else
+    kept as the string (so ``sample=false`` is a bool and ``weights=costtracer-distilled`` a name)."""
+    config: dict = {}
+    for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise ValueError(f"--option expects KEY=VALUE, got {item!r}")

@@ -41,19 +41,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         t.add_argument("--" + name.replace("_", "-"), type=type(value), default=value)
 
 
-def _options(pairs: list[str]) -> dict:
-    out = {}
-    for pair in pairs:
-        key, sep, value = pair.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--option needs KEY=VALUE, got {pair!r}")
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out
-
-
 def run(args: argparse.Namespace) -> int:
     if args.action == "collect":
         return _collect(args)
@@ -62,9 +49,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _collect(args: argparse.Namespace) -> int:
     from ..core.maps import load_map
+    from .bench_cli import parse_options
     from .search_targets import collect_episode, save_targets
 
-    options = _options(args.option)
+    options = parse_options(args.option)
     t0 = time.perf_counter()
     arrays = collect_episode(load_map(args.map), args.agents, args.seed, args.steps, args.planner, options)
     meta = {"map": args.map, "agents": args.agents, "seed": args.seed, "steps": args.steps,
