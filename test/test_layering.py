@@ -22,10 +22,9 @@ LAYERS = ("core", "policy", "planning", "eval", "ros", "viz")
 #: Packages that sit beside a layer: the fake warehouse fleet is a model over core only.
 SIBLINGS = {"fleets": "core"}
 TOP = len(LAYERS)  # cli.py
-#: The modules that may import torch at module level (training: the network, PPO, the trainer, distillation).
+#: The modules that may import torch at module level (training: the network, PPO, the trainer).
 TORCH_AT_MODULE_LEVEL = {"mats_ros.policy.network", "mats_ros.policy.ppo", "mats_ros.policy.train",
-                         "mats_ros.policy.heldout", "mats_ros.policy.recipe", "mats_ros.policy.train_progress",
-                         "mats_ros.policy.distill"}
+                         "mats_ros.policy.heldout", "mats_ros.policy.recipe", "mats_ros.policy.train_progress"}
 
 
 def module_name(path: Path) -> str:
@@ -169,3 +168,15 @@ def test_the_checker_catches_a_wrong_import(module, source, expected):
 ])
 def test_the_checker_accepts_a_right_import(module, source):
     assert violations("x.py", module, source, module == "mats_ros.planning") == []
+
+
+def test_building_the_cli_imports_neither_torch_nor_rclpy():
+    """Every sub-command's parser is built at start (``mats-ros maps`` included): none may pull in
+    the training stack or ROS."""
+    import subprocess
+    import sys
+
+    code = ("import sys, mats_ros.cli as c; c.build_parser(); "
+            "print(sorted(m for m in ('torch', 'rclpy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

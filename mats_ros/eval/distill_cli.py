@@ -34,7 +34,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     t.add_argument("data", nargs="+", help="search-target .npz files")
     t.add_argument("--base", default=None, help="starting .pt weights (default: the shipped ones)")
     t.add_argument("--out", required=True, help="output directory")
-    t.add_argument("--threads", type=int, default=1, help="torch threads (1: the run is deterministic)")
     from ..policy.distill import DistillConfig
 
     for name, value in DistillConfig().__dict__.items():
@@ -68,9 +67,6 @@ def _train(args: argparse.Namespace) -> int:
     from ..policy.evaluator import shipped_weights
     from ..policy.ship import ship
 
-    import torch
-
-    torch.set_num_threads(max(1, args.threads))
     config = DistillConfig(**{k: getattr(args, k) for k in DistillConfig().__dict__})
     base = args.base or str(shipped_weights(suffix=".pt"))
     out = Path(args.out)

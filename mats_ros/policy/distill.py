@@ -11,6 +11,9 @@ features (mean squared error, weight ``value_coef``): the search's leaf values k
 only the priors and the other robots' modelled moves change. One sample in ``holdout`` (by a
 seeded permutation) is kept out of training; its cross-entropy and agreement with the search's
 move are logged every epoch, and the weights of the epoch with the lowest held-out loss are kept.
+
+torch is imported inside :func:`distill`, so building the ``mats-ros`` parser (which reads
+:class:`DistillConfig`) does not load it.
 """
 
 from __future__ import annotations
@@ -22,10 +25,8 @@ from pathlib import Path
 from typing import Callable, Optional, Sequence
 
 import numpy as np
-import torch
 
-from .network import NUM_ACTIONS
-from .train import load_network, save_weights
+from ..core.actions import NUM_ACTIONS
 
 
 @dataclass(frozen=True)
@@ -39,14 +40,15 @@ class DistillConfig:
     value_coef: float = 1.0
     holdout: float = 0.1
     seed: int = 0
+    threads: int = 1  # torch threads; with 1 a run is deterministic on one machine
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.hard <= 1.0:
             raise ValueError(f"hard must be in [0, 1], got {self.hard!r}")
         if not 0.0 < self.holdout < 1.0:
             raise ValueError(f"holdout must be in (0, 1), got {self.holdout!r}")
-        if self.epochs < 1 or self.batch_size < 1 or not self.lr > 0:
-            raise ValueError("epochs and batch_size must be >= 1 and lr > 0")
+        if self.epochs < 1 or self.batch_size < 1 or self.threads < 1 or not self.lr > 0:
+            raise ValueError("epochs, batch_size and threads must be >= 1 and lr > 0")
 
 
 def load_targets(paths: Sequence[str | Path]) -> tuple[np.ndarray, np.ndarray]:
@@ -73,6 +75,11 @@ def distill(base: str | Path, data: Sequence[str | Path], out: str | Path, confi
             log: Optional[Callable[[dict], None]] = None) -> dict:
     """Train from the ``.pt`` weights ``base`` on the search targets ``data``; writes ``out``
     (a ``.pt`` with the base's normalisation and a ``distill`` record). Returns the record."""
+    import torch
+
+    from .train import load_network, save_weights
+
+    torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     features, visit_probs, action = load_targets(data)
     blob = torch.load(base, map_location="cpu", weights_only=False)
