@@ -71,10 +71,9 @@ def _train(args: argparse.Namespace) -> int:
     base = args.base or str(shipped_weights(suffix=".pt"))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    record = distill(base, args.data, out / "distilled.pt", config,
+    record = distill(base, args.data, out / "costtracer.pt", config,
                      log=lambda row: print(json.dumps(row), file=sys.stderr, flush=True))
-    for path in ship(out / "distilled.pt", out):
+    for path in ship(out / "costtracer.pt", out):
         print(path)
     (out / "distill.json").write_text(json.dumps(record, indent=1) + "\n")
-    (out / "distilled.pt").unlink()
     return 0

@@ -19,6 +19,7 @@ Arrays (``N`` = robots x steps kept):
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -73,6 +74,4 @@ def collect_episode(grid: GridMap, agents: int, seed: int, steps: int, planner: 
 
 def save_targets(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
     """Write the arrays and ``meta`` (a JSON string entry: map, agents, seed, planner, ...)."""
-    import json
-
     np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)

@@ -51,7 +51,7 @@ class DistillConfig:
             raise ValueError("epochs, batch_size and threads must be >= 1 and lr > 0")
 
 
-def load_targets(paths: Sequence[str | Path]) -> tuple[np.ndarray, np.ndarray]:
+def load_targets(paths: Sequence[str | Path]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(features float32 [N, 2, m, m], visit shares float32 [N, 5], action int64 [N])``,
     concatenated over the search-target files ``paths``."""
     feats, visits, actions = [], [], []
@@ -77,13 +77,12 @@ def distill(base: str | Path, data: Sequence[str | Path], out: str | Path, confi
     (a ``.pt`` with the base's normalisation and a ``distill`` record). Returns the record."""
     import torch
 
+    from .evaluator import load_normalisation
     from .train import load_network, save_weights
 
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     features, visit_probs, action = load_targets(data)
-    blob = torch.load(base, map_location="cpu", weights_only=False)
-    normalisation = blob.get("normalisation")
     net = load_network(base)
     n = len(features)
     x = torch.from_numpy(features)
@@ -142,8 +141,6 @@ def distill(base: str | Path, data: Sequence[str | Path], out: str | Path, confi
             best, best_state = row["heldout_ce"], copy.deepcopy(net.state_dict())
     net.load_state_dict(best_state)
     record["kept_epoch"] = min(record["epochs"], key=lambda r: r["heldout_ce"])["epoch"]
-    extra = {"distill": json.dumps(record)}
-    if normalisation is not None:
-        extra["normalisation"] = normalisation
+    extra = {"distill": json.dumps(record), "normalisation": load_normalisation(base)}
     save_weights(net, Path(out), extra)
     return record
