@@ -2,8 +2,8 @@
 # Rebuild the distilled CostTracer (mats_ros/policy/weights/costtracer-distilled.*): collect
 # mats-lp-congestion's search targets on three training instances (not the evaluation ones:
 # warehouse seeds 100-101, the toolbox maze of map seed 130) with the shipped weights, then
-# train the shipped network toward them (one round of expert iteration). About 25 CPU min for
-# the collection and 8 for the training on the 2-core AMD EPYC VM of docs/BENCHMARKS.md.
+# train the shipped network toward them (one round of expert iteration). About 26 min of wall for
+# the collection and 2 for the training (one torch thread) on the 2-core AMD EPYC VM of docs/BENCHMARKS.md.
 #   bash scripts/distill_costtracer.sh [OUT_DIR]      (default runs/distill)
 set -euo pipefail
 cd "$(dirname "$0")/.."
