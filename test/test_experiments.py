@@ -66,15 +66,18 @@ def test_bad_csv_row_is_reported_with_its_line(tmp_path):
 
 def test_dense_family_grid_is_the_benchmarks_dense_instances():
     planners = ex.family_planners("dense")
-    assert planners == ("mats-lp-congestion", "mats-lp", "cost-tracer", "follower",
+    assert planners == ("mats-lp-lanes", "mats-lp-congestion", "mats-lp", "cost-tracer", "follower",
                         "follower-ct@follower-ct-la3:lookahead=3",
-                        "follower-ct@follower-ct-la3-distilled:lookahead=3;weights=costtracer-distilled")
-    la3 = ex.parse_planner(planners[-2])
+                        "follower-ct@follower-ct-la3-distilled:lookahead=3;weights=costtracer-distilled",
+                        "follower-ct@follower-ct-la3-distilled-lanes4:lookahead=3;weights=costtracer-distilled;lanes=4")
+    la3 = ex.parse_planner(planners[-3])
     assert (la3.label, la3.name, la3.options) == ("follower-ct-la3", "follower-ct", {"lookahead": "3"})
-    distilled = ex.parse_planner(planners[-1])
+    distilled = ex.parse_planner(planners[-2])
     assert distilled.options == {"lookahead": "3", "weights": "costtracer-distilled"}
+    lanes = ex.parse_planner(planners[-1])
+    assert lanes.options == {"lookahead": "3", "weights": "costtracer-distilled", "lanes": "4"}
     eps = ex.episodes("dense", list(planners))
-    assert len(eps) == (3 * 5 + 10 + 10) * 6 and {e.steps for e in eps} == {256}
+    assert len(eps) == (3 * 5 + 10 + 10) * 8 and {e.steps for e in eps} == {256}
     warehouse = [e for e in eps if e.map == "warehouse"]
     assert sorted({e.agents for e in warehouse}) == [96, 128, 192] and {e.seed for e in warehouse} == set(range(5))
     for prefix, group in (("scatter-", "random 17-21"), ("wallmaze-", "maze 17-21")):

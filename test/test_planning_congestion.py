@@ -11,7 +11,8 @@ import pytest
 from mats_ros.core.grid import GridMap
 from mats_ros.core.maps import parse_pogema_text
 from mats_ros.core.observation import Observation
-from mats_ros.core.congestion import CongestionPaths, SeenCounts, compute_static_penalty, static_penalty
+from mats_ros.core.congestion import (CongestionPaths, SeenCounts, against_lane, compute_static_penalty,
+                                      static_penalty)
 
 # Two routes from (0, 0) to (0, 6): the top row (6 steps) and round the bottom (10 steps).
 RING = "......." "\n" ".#####." "\n" "......."
@@ -152,3 +153,83 @@ def test_bad_cells_are_refused_by_name():
         paths.path((0, 0), (1, 3))
     with pytest.raises(ValueError, match=r"start \(1, 2\) is not a free cell"):
         paths.path((1, 2), (0, 6))
+
+
+# ---- one-way lanes ---------------------------------------------------------------------------
+
+def test_against_lane_marks_the_moves_that_break_the_street_pattern():
+    src = np.array([[0, 0], [0, 1], [1, 0], [1, 1], [0, 0], [1, 0], [0, 1], [1, 1]])
+    dst = np.array([[0, 1], [0, 0], [1, 1], [1, 0], [1, 0], [0, 0], [1, 1], [0, 1]])
+    # row 0 runs east, row 1 west; column 0 runs south, column 1 north
+    np.testing.assert_array_equal(against_lane(src, dst), [0, 1, 1, 0, 0, 1, 1, 0])
+
+
+def test_lanes_send_a_robot_round_by_the_lane_that_runs_its_way():
+    grid = GridMap("two-rows", np.zeros((2, 7), dtype=bool))
+    ones = np.ones(grid.shape)
+    straight = [(1, c) for c in range(7)]  # east along row 1, a westbound lane
+    assert CongestionPaths(grid, static=ones).path((1, 0), (1, 6)) == straight
+    # straight: 6 moves against the lane, 6 * (1 + L); round by row 0 (eastbound): one move
+    # against a lane (north up column 0, or east on row 1 then north up column 1, northbound),
+    # five or six eastward moves on row 0, south down column 6: 8 + L
+    assert CongestionPaths(grid, static=ones, lanes=0.2).path((1, 0), (1, 6)) == straight  # 7.2 < 8.2
+    wide = CongestionPaths(grid, static=ones, lanes=0.5)
+    path = wide.path((1, 0), (1, 6))  # 8.5 < 9
+    assert wide.path_cost(path) == pytest.approx(8.5)
+    assert sum(a[0] == b[0] == 1 for a, b in zip(path, path[1:])) <= 1  # at most one move on row 1
+    assert path[-2] == (0, 6)
+    assert wide.heuristic((1, 6))[1, 0] == pytest.approx(8.5)
+    assert wide.static_step_ahead((1, 0), (1, 6), 2)[0] == 0
+    # the way back runs with the lane: straight west along row 1
+    assert wide.path((1, 6), (1, 0)) == straight[::-1]
+
+
+def test_astar_with_lanes_finds_the_dijkstra_optimum_on_random_maps():
+    rng = np.random.default_rng(12)
+    checked = 0
+    for k in range(20):
+        grid = GridMap(f"lanes{k}", rng.random((8, 9)) < 0.25)
+        lanes = float(rng.choice([0.5, 1.0, 3.0]))
+        paths = CongestionPaths(grid, lanes=lanes)
+        dynamic = rng.integers(0, 4, grid.shape).astype(float) * (rng.random(grid.shape) < 0.4)
+
+        def edge(u, v, entry):
+            return entry[v] + lanes * float(against_lane(np.array([u]), np.array([v]))[0])
+
+        free = [tuple(c) for c in np.argwhere(grid.free).tolist()]
+        for _ in range(6):
+            start, goal = free[rng.integers(len(free))], free[rng.integers(len(free))]
+            want = dijkstra_edges(grid, lambda u, v: edge(u, v, paths.static + dynamic), start, goal)
+            got = paths.path(start, goal, dynamic)
+            if not np.isfinite(want):
+                assert got == []
+                continue
+            assert paths.path_cost(got, dynamic) == pytest.approx(want)
+            assert paths.heuristic(goal)[start] == pytest.approx(
+                dijkstra_edges(grid, lambda u, v: edge(u, v, paths.static), start, goal))
+            checked += 1
+    assert checked > 60
+
+
+def dijkstra_edges(grid: GridMap, cost, start, goal) -> float:
+    """Least sum of ``cost(u, v)`` over a path's moves (plain python, no heuristic)."""
+    best = {start: 0.0}
+    heap = [(0.0, start)]
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u == goal:
+            return d
+        if d > best[u]:
+            continue
+        r, c = u
+        for v in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+            if grid.is_free(*v) and d + cost(u, v) < best.get(v, np.inf):
+                best[v] = d + cost(u, v)
+                heapq.heappush(heap, (best[v], v))
+    return np.inf
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("inf"), float("nan"), True, "1"])
+def test_a_bad_lane_surcharge_is_refused(bad):
+    with pytest.raises(ValueError, match="lanes"):
+        CongestionPaths(parse_pogema_text(RING), lanes=bad)

@@ -30,6 +30,9 @@ def test_both_planners_are_registered_and_refuse_bad_options_by_name():
         make_planner("follower", grid, 0, {"dynamic_weight": "-1"})
     with pytest.raises(ValueError, match=r"yield_prob' must be a number in \[0, 1\]"):
         make_planner("follower", grid, 0, {"yield_prob": 2})
+    for name in ("follower", "follower-ct"):
+        with pytest.raises(ValueError, match=f"{name} config 'lanes' must be a number >= 0"):
+            make_planner(name, grid, 0, {"lanes": -0.5})
     with pytest.raises(ValueError, match="unknown config key.*lookahead"):
         make_planner("follower", grid, 0, {"lookahead": 2})
     with pytest.raises(ValueError, match="follower-ct config 'lookahead' must be an integer >= 1"):

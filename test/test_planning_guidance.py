@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from mats_ros.core.distances import CostToGo
+from mats_ros.core.grid import GridMap
 from mats_ros.core.maps import load_map, parse_pogema_text
 from mats_ros.core.observation import Observation
 from mats_ros.core.congestion import CongestionPaths
@@ -94,6 +95,21 @@ def test_lookahead_and_dynamic_weight_shape_the_subgoal():
     for t in range(10):
         p._model(obs(t, (0, 0), (0, 6), crowded))
     assert p.last_subgoal == (0, 3)
+
+
+def test_lanes_steer_the_subgoal_onto_the_row_that_runs_the_robots_way():
+    grid = GridMap("two-rows", np.zeros((2, 9), dtype=bool))
+    # row 1 is a westbound lane: eastward, the path climbs to row 0 (eastbound) and the
+    # subgoal 3 cells along it lies there; westward, row 1 itself is the way
+    east = guided_planner(grid, lanes=1.0)
+    east._model(obs(0, (1, 0), (1, 8)))
+    assert east.last_subgoal[0] == 0 and east.paths.lanes == 1.0
+    west = guided_planner(grid, lanes=1.0)
+    west._model(obs(0, (1, 8), (1, 0)))
+    assert west.last_subgoal == (1, 5)
+    plain = guided_planner(grid)
+    plain._model(obs(0, (1, 0), (1, 8)))
+    assert plain.last_subgoal == (1, 3)
 
 
 def test_guide_others_static_gives_the_other_robots_their_static_path_subgoal():
@@ -217,6 +233,10 @@ def test_the_default_is_the_papers_target_and_the_variant_is_registered():
     assert (MatsLpConfig().imdp_radius, q.config.imdp_radius) == (5, 3)
     assert make_planner("mats-lp-congestion", grid, 0, {"imdp_radius": "5"}).config.imdp_radius == 5
     assert make_planner("mats-lp", grid, 0, {}).config.imdp_radius == 5
+    # the lanes variant is the guided planner plus lanes; without it there are none
+    lanes = make_planner("mats-lp-lanes", grid, 0, {}).config
+    assert (lanes.guidance, lanes.imdp_radius, lanes.lanes) == ("congestion", 3, 2.0)
+    assert (q.config.lanes, make_planner("mats-lp-lanes", grid, 0, {"lanes": "0"}).config.lanes) == (0.0, 0.0)
     c = config_from_options({"guidance": "congestion", "dynamic_weight": "0.5", "progress": "goal"})
     assert (c.dynamic_weight, c.progress) == (0.5, "goal")
 
@@ -227,6 +247,8 @@ def test_the_default_is_the_papers_target_and_the_variant_is_registered():
     ("lookahead", 2.5, "an integer >= 1"),
     ("dynamic_weight", -1.0, "a number >= 0"),
     ("dynamic_weight", float("nan"), "a number >= 0"),
+    ("lanes", -1.0, "a number >= 0"),
+    ("lanes", float("inf"), "a number >= 0"),
     ("guide_others", "all", "one of ('goal', 'static')"),
     ("progress", "far", "one of ('subgoal', 'goal')"),
 ])

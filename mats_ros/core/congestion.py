@@ -11,10 +11,14 @@ Three parts, all on one map's 4-connected free cells, cells ``(row, col)``:
 - :class:`SeenCounts`: one robot's dynamic penalty memory, ``float64 [H, W]`` counts of how many
   times it has seen another robot in each cell (its own observations only, one count per robot
   per step), cleared when its goal changes (``Observation.goal_index``).
-- :class:`CongestionPaths`: A* from a cell to a goal where entering cell ``v`` costs
-  ``static[v] + dynamic_weight * seen[v]``; its heuristic is the exact static-only cost from
-  every cell to the goal (one Dijkstra from the goal per goal, cached), admissible and
-  consistent because the dynamic part is never negative.
+- :class:`CongestionPaths`: A* from a cell to a goal where the move ``u -> v`` costs
+  ``static[v] + lanes * against_lane(u, v) + dynamic_weight * seen[v]``; its heuristic is the
+  exact cost without the dynamic part from every cell to the goal (one Dijkstra from the goal
+  per goal, cached), admissible and consistent because the dynamic part is never negative.
+- :func:`against_lane`: the one-way street pattern (even rows east, odd rows west, even columns
+  south, odd columns north) every robot derives from the map alone; ``lanes = 0`` (the
+  default) ignores it. Not in Follower: on the warehouse it turns head-on meetings in the
+  aisles into passing traffic (docs/BENCHMARKS.md, "One-way lanes").
 
 Used by the planners (``follower``, ``follower-ct``, ``mats-lp-congestion``; one
 :class:`CongestionPaths` per map through :func:`mats_ros.planning.shared.shared_paths`) and by
@@ -145,8 +149,12 @@ class CongestionPaths:
     of every cell after the start.
     """
 
-    def __init__(self, grid: GridMap, static: np.ndarray | None = None, cache_size: int = 1024):
+    def __init__(self, grid: GridMap, static: np.ndarray | None = None, cache_size: int = 1024,
+                 lanes: float = 0.0):
         self.grid = grid
+        if isinstance(lanes, bool) or not isinstance(lanes, (int, float)) or not lanes >= 0 or lanes == np.inf:
+            raise ValueError(f"lanes must be a finite number >= 0, got {lanes!r}")
+        self.lanes = float(lanes)
         self.static = np.asarray(static_penalty(grid) if static is None else static, dtype=np.float64)
         if self.static.shape != grid.shape:
             raise ValueError(f"static must be {grid.shape}, got {self.static.shape}")
@@ -154,7 +162,8 @@ class CongestionPaths:
         self._index, self._cells = _free_index(grid)
         n = len(self._cells)
         src, dst = _edges(self._index)
-        entry = self.static[self._cells[dst, 0], self._cells[dst, 1]]
+        entry = self.static[self._cells[dst, 0], self._cells[dst, 1]] \
+            + self.lanes * against_lane(self._cells[src], self._cells[dst])
         # Reversed graph (dst -> src carries the cost of entering dst), so a Dijkstra from the
         # goal over it gives every cell's cost *to* the goal.
         self._reverse = sp.csr_matrix((entry, (dst, src)), shape=(n, n))
@@ -163,9 +172,15 @@ class CongestionPaths:
         # neighbours of every flat cell id, as python lists (the A* inner loop)
         self._neighbours: list[tuple[int, ...]] = [()] * (grid.height * w)
         nbrs: dict[int, list[int]] = {int(f): [] for f in flat_free}
-        for s, d in zip((self._cells[src, 0] * w + self._cells[src, 1]).tolist(),
-                        (self._cells[dst, 0] * w + self._cells[dst, 1]).tolist()):
+        # the lane surcharge of every directed edge, keyed by (from, to) flat ids (only the
+        # edges against their lane, none when lanes == 0)
+        self._surcharge: dict[tuple[int, int], float] = {}
+        extra = entry - self.static[self._cells[dst, 0], self._cells[dst, 1]]
+        for s, d, e in zip((self._cells[src, 0] * w + self._cells[src, 1]).tolist(),
+                           (self._cells[dst, 0] * w + self._cells[dst, 1]).tolist(), extra.tolist()):
             nbrs[s].append(d)
+            if e:
+                self._surcharge[(s, d)] = e
         for f, lst in nbrs.items():
             self._neighbours[f] = tuple(sorted(lst))
         self._static_flat = self.static.ravel().tolist()
@@ -224,6 +239,7 @@ class CongestionPaths:
         else:
             cost = self._static_flat
         nbrs = self._neighbours
+        sur = self._surcharge
         best = {s: 0.0}
         parent = {s: -1}
         heap = [(hflat[s], -0.0, s)]
@@ -239,7 +255,7 @@ class CongestionPaths:
             for v in nbrs[u]:
                 if v in closed:
                     continue
-                gv = gu + cost[v]
+                gv = gu + cost[v] + sur.get((u, v), 0.0) if sur else gu + cost[v]
                 old = best.get(v)
                 if old is None or gv < old:
                     best[v] = gv
@@ -269,13 +285,13 @@ class CongestionPaths:
         g_flat = goal[0] * w + goal[1]
         if hflat[u] == UNREACHABLE_COST:
             return (int(start[0]), int(start[1]))
-        cost, nbrs = self._static_flat, self._neighbours
+        cost, nbrs, sur = self._static_flat, self._neighbours, self._surcharge
         for _ in range(steps):
             if u == g_flat:
                 break
             best, best_val = -1, UNREACHABLE_COST
             for v in nbrs[u]:
-                val = cost[v] + hflat[v]
+                val = cost[v] + sur.get((u, v), 0.0) + hflat[v]
                 if val < best_val:
                     best, best_val = v, val
             u = best
@@ -285,11 +301,36 @@ class CongestionPaths:
                   dynamic_weight: float = 1.0) -> float:
         """Sum of the entry costs of ``path[1:]`` (static plus weighted dynamic)."""
         total = 0.0
-        for r, c in path[1:]:
-            total += float(self.static[r, c])
+        w = self.grid.width
+        for (pr, pc), (r, c) in zip(path[:-1], path[1:]):
+            total += float(self.static[r, c]) + self._surcharge.get((pr * w + pc, r * w + c), 0.0)
             if dynamic is not None:
                 total += dynamic_weight * float(dynamic[r, c])
         return total
+
+
+def against_lane(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """``float64 [E]``: 1 where the move ``src[i] -> dst[i]`` (``int [E, 2]`` cells, 4-neighbours)
+    goes against its lane, else 0.
+
+    The lanes are a fixed one-way street pattern every robot derives from the map alone (no
+    messages): a move along row ``r`` should go east (column + 1) when ``r`` is even and west
+    when it is odd; a move along column ``c`` should go south (row + 1) when ``c`` is even and
+    north when it is odd. Adjacent parallel lanes run opposite ways, so two robots on
+    neighbouring rows pass instead of meeting head-on.
+    """
+    d = np.asarray(dst, dtype=np.int64) - np.asarray(src, dtype=np.int64)
+    r, c = np.asarray(src, dtype=np.int64)[:, 0], np.asarray(src, dtype=np.int64)[:, 1]
+    east_ok = (r % 2) == 0
+    south_ok = (c % 2) == 0
+    against = np.zeros(len(d), dtype=np.float64)
+    horizontal = d[:, 0] == 0
+    against[horizontal & (d[:, 1] > 0) & ~east_ok] = 1.0
+    against[horizontal & (d[:, 1] < 0) & east_ok] = 1.0
+    vertical = d[:, 1] == 0
+    against[vertical & (d[:, 0] > 0) & ~south_ok] = 1.0
+    against[vertical & (d[:, 0] < 0) & south_ok] = 1.0
+    return against
 
 
 def subgoal_on_path(path: Sequence[Cell], goal: Cell, lookahead: int) -> Cell:

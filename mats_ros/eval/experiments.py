@@ -18,8 +18,8 @@ Families (``FAMILIES``; 512 steps each, as in the paper):
   seeds give the benchmark's validation maps 000-009 of its random and maze families, and the
   instance draw the start cells of its 64-robot scenarios (checked: random map 000, mazes 000
   and 001; test_core_maps.py). Default
-  planners: ``DENSE_PLANNERS`` (congestion-aware MATS-LP, the paper's MATS-LP, CostTracer alone,
-  the Follower-style baselines).
+  planners: ``DENSE_PLANNERS`` (congestion-aware MATS-LP with and without one-way lanes, the
+  paper's MATS-LP, CostTracer alone, the Follower-style baselines, the best with lanes too).
 
 ``--quick`` runs a reduced grid of each family (64 steps, fewer maps, robots and seeds; ``dense``:
 16 steps, one instance of each of its three map kinds) that finishes in minutes; its numbers
@@ -46,9 +46,10 @@ from typing import Any, Callable, Iterable, Sequence
 DEFAULT_PLANNERS = ("greedy", "cost-tracer", "mats-lp")
 ABLATION_PLANNERS = ("cost-tracer", "mats-lp", "mats-lp-random-policy", "mats-lp-no-proximal",
                      "mats-lp:expansions=125", "mats-lp:expansions=500")
-DENSE_PLANNERS = ("mats-lp-congestion", "mats-lp", "cost-tracer", "follower",
+DENSE_PLANNERS = ("mats-lp-lanes", "mats-lp-congestion", "mats-lp", "cost-tracer", "follower",
                   "follower-ct@follower-ct-la3:lookahead=3",
-                  "follower-ct@follower-ct-la3-distilled:lookahead=3;weights=costtracer-distilled")
+                  "follower-ct@follower-ct-la3-distilled:lookahead=3;weights=costtracer-distilled",
+                  "follower-ct@follower-ct-la3-distilled-lanes4:lookahead=3;weights=costtracer-distilled;lanes=4")
 CSV_FIELDS = ("family", "group", "map", "agents", "seed", "planner", "steps", "throughput", "goals_reached",
               "ms_per_decision", "wall_s")
 

@@ -27,8 +27,10 @@ its subgoal and acts toward it:
 Only the robot's own observations and its memory of them are used.
 
 Config keys, ``follower``: ``dynamic_weight`` (float >= 0, default 1), ``yield_prob`` (0..1,
-default 0.5). ``follower-ct``: ``dynamic_weight``, ``lookahead`` (int >= 1, default 1) and the
-``cost-tracer`` keys ``sample``, ``temperature``, ``weights``, ``runtime``.
+default 0.5), ``lanes`` (float >= 0, default 0: the path's surcharge per move against the map's
+one-way lane pattern, :func:`~mats_ros.core.congestion.against_lane`). ``follower-ct``:
+``dynamic_weight``, ``lanes``, ``lookahead`` (int >= 1, default 1) and the ``cost-tracer`` keys
+``sample``, ``temperature``, ``weights``, ``runtime``.
 """
 
 from __future__ import annotations
@@ -49,9 +51,9 @@ from .cost_tracer_planner import CostTracerConfig, CostTracerPlanner
 from .shared import shared_paths
 
 
-def _check_weight(label: str, value: Any) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
-        raise ValueError(f"{label} config 'dynamic_weight' must be a number >= 0, got {value!r}")
+def _check_weight(label: str, value: Any, key: str = "dynamic_weight") -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < float("inf"):
+        raise ValueError(f"{label} config {key!r} must be a number >= 0 (finite), got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -60,9 +62,11 @@ class FollowerConfig:
 
     dynamic_weight: float = 1.0
     yield_prob: float = 0.5
+    lanes: float = 0.0
 
     def __post_init__(self) -> None:
         _check_weight("follower", self.dynamic_weight)
+        _check_weight("follower", self.lanes, "lanes")
         if isinstance(self.yield_prob, bool) or not isinstance(self.yield_prob, (int, float)) \
                 or not 0 <= self.yield_prob <= 1:
             raise ValueError(f"follower config 'yield_prob' must be a number in [0, 1], got {self.yield_prob!r}")
@@ -82,9 +86,11 @@ class FollowerCTConfig:
     temperature: float = 1.0
     weights: Optional[str] = None
     runtime: str = "auto"
+    lanes: float = 0.0
 
     def __post_init__(self) -> None:
         _check_weight("follower-ct", self.dynamic_weight)
+        _check_weight("follower-ct", self.lanes, "lanes")
         if isinstance(self.lookahead, bool) or not isinstance(self.lookahead, int) or self.lookahead < 1:
             raise ValueError(f"follower-ct config 'lookahead' must be an integer >= 1, got {self.lookahead!r}")
         _ = self.cost_tracer  # the network options are checked by CostTracerConfig
@@ -104,8 +110,8 @@ class FollowerCTConfig:
 class _PathFollowing:
     """The path layer both planners share: memory of seen robots, re-planned path, subgoal."""
 
-    def _init_paths(self, grid: GridMap, dynamic_weight: float) -> None:
-        self.paths = shared_paths(grid)
+    def _init_paths(self, grid: GridMap, dynamic_weight: float, lanes: float = 0.0) -> None:
+        self.paths = shared_paths(grid, lanes)
         self.seen = SeenCounts(grid.shape)
         self.dynamic_weight = float(dynamic_weight)
         self.last_path: list[Cell] = []
@@ -127,7 +133,7 @@ class FollowerPlanner(_PathFollowing):
         self.rng = rng
         self.config = config
         self.cost_to_go = cost_to_go or CostToGo(grid)
-        self._init_paths(grid, config.dynamic_weight)
+        self._init_paths(grid, config.dynamic_weight, config.lanes)
 
     def act(self, observation: Observation) -> int:
         path = self._plan(observation)
@@ -182,7 +188,7 @@ class FollowerCTPlanner(CostTracerPlanner, _PathFollowing):
                  cost_to_go: CostToGo | None = None):
         super().__init__(grid, rng, config.cost_tracer, cost_to_go)
         self.follow_config = config
-        self._init_paths(grid, config.dynamic_weight)
+        self._init_paths(grid, config.dynamic_weight, config.lanes)
 
     def subgoal(self, observation: Observation) -> Cell:
         """Re-plan and return the subgoal: ``lookahead`` cells along the path (the goal if the

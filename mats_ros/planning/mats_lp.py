@@ -12,6 +12,11 @@ Registered names:
   step from its own memory of seen robots (Follower's path layer, :mod:`mats_ros.core.congestion`),
   and its IMDP holds the robots within ``imdp_radius = 3`` BFS steps (the paper's 5 does not fit
   the decision budget at 192 robots and delivers no more: docs/BENCHMARKS.md).
+- ``mats-lp-lanes``: ``mats-lp-congestion`` plus one-way lanes (``lanes = 2``): its path pays 2
+  more per move against the street pattern every robot derives from the map
+  (:func:`~mats_ros.core.congestion.against_lane`), so robots in neighbouring aisles flow in
+  opposite directions instead of meeting head-on. Built for warehouses (open, multi-lane);
+  docs/BENCHMARKS.md ("One-way lanes") has where it wins.
 
 Config keys (CLI ``--planner-config`` / ROS parameters): every :class:`MatsLpConfig` field
 (``expansions``, ``time_budget_ms``, ``planning_agents``, ``c_puct``, ...), plus ``weights``
@@ -106,7 +111,7 @@ class MatsLpPlanner:
         self._recent: deque = deque(maxlen=max(config.cycle_breaking, 1))  # observations, for cycle_breaking
         self.cycles_broken = 0  # moves sampled because the observation recurred
         if config.guidance == "congestion":
-            self.paths = shared_paths(grid)
+            self.paths = shared_paths(grid, config.lanes)
             self.seen = SeenCounts(grid.shape)
         #: the congestion-aware path of the last decision (``guidance="congestion"``), else []
         self.last_path: list[Cell] = []
@@ -259,6 +264,9 @@ _VARIANTS = {
     "mats-lp-congestion": ({"guidance": "congestion", "imdp_radius": 3},
                            "MATS-LP steered toward a subgoal on a congestion-aware path re-planned every step "
                            "from the robot's own sightings (Follower's path layer); IMDP radius 3"),
+    "mats-lp-lanes": ({"guidance": "congestion", "imdp_radius": 3, "lanes": 2.0},
+                      "mats-lp-congestion whose path also pays 2 per move against the map's one-way lanes "
+                      "(even rows east, odd rows west, even columns south, odd columns north): for warehouses"),
 }
 
 

@@ -131,6 +131,9 @@ class MatsLpConfig:
         lookahead: with ``congestion``, how many path cells ahead the subgoal lies (1 = the next
             cell; the goal when the path is shorter).
         dynamic_weight: with ``congestion``, the weight of a seen count in the path's entry cost.
+        lanes: with ``congestion``, the path's surcharge for a move against the map's one-way
+            lane pattern (:func:`~mats_ros.core.congestion.against_lane`: even rows east, odd
+            rows west, even columns south, odd columns north); 0 = no lanes.
         guide_others: with ``congestion``, the other IMDP robots' targets: ``goal`` (their
             observed goals, plain distance) or ``static`` (the cell ``lookahead`` along their
             least static-penalty path: what their own planners would do, minus their memory,
@@ -162,6 +165,7 @@ class MatsLpConfig:
     guidance: str = "shortest"
     lookahead: int = 3
     dynamic_weight: float = 1.0
+    lanes: float = 0.0
     guide_others: str = "goal"
     progress: str = "subgoal"
 
@@ -200,6 +204,7 @@ class MatsLpConfig:
         need("guidance", self.guidance in GUIDANCE_CHOICES, f"one of {GUIDANCE_CHOICES}")
         need("lookahead", is_int(self.lookahead) and self.lookahead >= 1, "an integer >= 1")
         need("dynamic_weight", is_num(self.dynamic_weight) and self.dynamic_weight >= 0, "a number >= 0")
+        need("lanes", is_num(self.lanes) and self.lanes >= 0, "a number >= 0")
         need("guide_others", self.guide_others in GUIDE_OTHERS_CHOICES, f"one of {GUIDE_OTHERS_CHOICES}")
         need("progress", self.progress in PROGRESS_CHOICES, f"one of {PROGRESS_CHOICES}")
 

@@ -54,7 +54,7 @@ def map_memo(owner: object, key: tuple, build: Callable[[], T]) -> T:
     return got
 
 
-def shared_paths(grid: GridMap) -> CongestionPaths:
-    """One :class:`~mats_ros.core.congestion.CongestionPaths` per map object (its heuristic
-    cache serves every robot of the map)."""
-    return map_memo(grid, ("congestion-paths",), lambda: CongestionPaths(grid))
+def shared_paths(grid: GridMap, lanes: float = 0.0) -> CongestionPaths:
+    """One :class:`~mats_ros.core.congestion.CongestionPaths` per map object and lane
+    surcharge (its heuristic cache serves every robot of the map)."""
+    return map_memo(grid, ("congestion-paths", float(lanes)), lambda: CongestionPaths(grid, lanes=float(lanes)))
