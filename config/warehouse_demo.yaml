@@ -11,5 +11,5 @@
     steps: 512
     obs_radius: 5
     deadline_s: 1.0          # seconds per step; 0 = wait for every robot (reproducible runs)
-    planner: greedy          # or cost-tracer, mats-lp (the paper's planner; slower per decision)
+    planner: greedy          # or cost-tracer, mats-lp (the paper's planner; slower per decision), mats-lp-lanes (dense warehouses)
     planner_config: "{}"     # planner options as a JSON object, e.g. '{"expansions": 250}'

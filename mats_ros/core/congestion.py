@@ -1,6 +1,6 @@
 """Congestion-aware paths (Follower's path layer): a static penalty, a seen-robot memory, A*.
 
-Three parts, all on one map's 4-connected free cells, cells ``(row, col)``:
+Four parts, all on one map's 4-connected free cells, cells ``(row, col)``:
 
 - :func:`static_penalty`: ``float64 [H, W]``, for each free cell ``c`` the ratio
   ``max_avg / avg(c)``, where ``avg(c)`` is the mean BFS distance (steps) from ``c`` to the
@@ -20,7 +20,7 @@ Three parts, all on one map's 4-connected free cells, cells ``(row, col)``:
   default) ignores it. Not in Follower: on the warehouse it turns head-on meetings in the
   aisles into passing traffic (docs/BENCHMARKS.md, "One-way lanes").
 
-Used by the planners (``follower``, ``follower-ct``, ``mats-lp-congestion``; one
+Used by the planners (``follower``, ``follower-ct``, ``mats-lp-congestion``, ``mats-lp-lanes``; one
 :class:`CongestionPaths` per map through :func:`mats_ros.planning.shared.shared_paths`) and by
 guided training (:mod:`mats_ros.policy.vec_env`), hence in ``core``: numpy/scipy only.
 
@@ -143,6 +143,8 @@ class CongestionPaths:
         grid: the static map ``[H, W]``.
         static: ``float64 [H, W]`` entry cost of each free cell (default :func:`static_penalty`).
         cache_size: how many goals' static-cost fields (the A* heuristic) are kept.
+        lanes: surcharge (penalised steps, finite, ``>= 0``) of a move against its lane
+            (:func:`against_lane`); 0 = no lanes.
 
     A path is ``list[Cell]`` from the start to the goal, both included (``[start]`` when they
     coincide, ``[]`` when the goal cannot be reached). Its cost is the sum of the entry costs
@@ -188,7 +190,7 @@ class CongestionPaths:
         self._fields_list: dict[int, list[float]] = {}
 
     def heuristic(self, goal: Cell) -> np.ndarray:
-        """``float64 [H, W]``: the least static-only cost from each cell to ``goal``
+        """``float64 [H, W]``: the least static cost (lanes included) from each cell to ``goal``
         (:data:`UNREACHABLE_COST` where it cannot be reached). Read-only, cached."""
         return self._field(goal)[0]
 
@@ -299,7 +301,8 @@ class CongestionPaths:
 
     def path_cost(self, path: Sequence[Cell], dynamic: np.ndarray | None = None,
                   dynamic_weight: float = 1.0) -> float:
-        """Sum of the entry costs of ``path[1:]`` (static plus weighted dynamic)."""
+        """Sum of the move costs along ``path``: entry costs of ``path[1:]`` (static plus
+        weighted dynamic) plus the lane surcharge of each move against its lane."""
         total = 0.0
         w = self.grid.width
         for (pr, pc), (r, c) in zip(path[:-1], path[1:]):
