@@ -41,12 +41,15 @@ class EpisodeResult:
     wall_s: float
     positions: Optional[np.ndarray] = field(default=None, repr=False)
     cycles_broken: Optional[int] = None  # moves drawn by MATS-LP's cycle breaking, fleet total
+    escapes: Optional[int] = None  # jam escapes started (``escape_after > 0``), fleet total
 
     def summary(self) -> dict[str, Any]:
         out = {k: getattr(self, k) for k in ("map", "agents", "seed", "steps", "planner", "throughput",
                                              "goals_reached", "ms_per_decision", "wall_s")}
         if self.cycles_broken is not None:
             out["cycles_broken"] = self.cycles_broken
+        if self.escapes is not None:
+            out["escapes"] = self.escapes
         return out
 
 
@@ -82,7 +85,8 @@ def run_episode(grid: GridMap, agents: int, seed: int, planner: str, steps: int 
             progress(world.t, steps, world)
     wall = time.perf_counter() - wall0
     broken = [p.cycles_broken for p in planners if hasattr(p, "cycles_broken")]
+    escapes = [p.escape.escapes for p in planners if getattr(p, "escape", None) is not None]
     return EpisodeResult(grid.name, agents, seed, steps, planner, world.throughput, world.total_reached,
                          1000.0 * cpu / (steps * agents), wall,
                          np.stack(trajectory) if record else None,
-                         sum(broken) if broken else None)
+                         sum(broken) if broken else None, sum(escapes) if escapes else None)

@@ -29,8 +29,11 @@ Only the robot's own observations and its memory of them are used.
 Config keys, ``follower``: ``dynamic_weight`` (float >= 0, default 1), ``yield_prob`` (0..1,
 default 0.5), ``lanes`` (float >= 0, default 0: the path's surcharge per move against the map's
 one-way lane pattern, :func:`~mats_ros.core.congestion.against_lane`). ``follower-ct``:
-``dynamic_weight``, ``lanes``, ``lookahead`` (int >= 1, default 1) and the ``cost-tracer`` keys
-``sample``, ``temperature``, ``weights``, ``runtime``.
+``dynamic_weight``, ``lanes``, ``lookahead`` (int >= 1, default 1), the jam escape
+(:mod:`mats_ros.core.escape`: ``escape_after``, int >= 0, default 0 = off; ``escape_radius``
+and ``escape_hold``, ints >= 1, default 5 and 8: after ``escape_after`` steps without progress
+toward its goal the network points at the least crowded reachable cell nearby instead of the
+subgoal) and the ``cost-tracer`` keys ``sample``, ``temperature``, ``weights``, ``runtime``.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ from ..core.actions import MOVES
 from ..core.congestion import SeenCounts, subgoal_on_path
 from ..core.config import config_from_dict
 from ..core.distances import UNREACHABLE, CostToGo
+from ..core.escape import StallWatch
 from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
 from ..policy.features import features_from_observations
@@ -87,12 +91,19 @@ class FollowerCTConfig:
     weights: Optional[str] = None
     runtime: str = "auto"
     lanes: float = 0.0
+    escape_after: int = 0
+    escape_radius: int = 5
+    escape_hold: int = 8
 
     def __post_init__(self) -> None:
         _check_weight("follower-ct", self.dynamic_weight)
         _check_weight("follower-ct", self.lanes, "lanes")
         if isinstance(self.lookahead, bool) or not isinstance(self.lookahead, int) or self.lookahead < 1:
             raise ValueError(f"follower-ct config 'lookahead' must be an integer >= 1, got {self.lookahead!r}")
+        for key, low in (("escape_after", 0), ("escape_radius", 1), ("escape_hold", 1)):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"follower-ct config {key!r} must be an integer >= {low}, got {value!r}")
         _ = self.cost_tracer  # the network options are checked by CostTracerConfig
 
     @property
@@ -189,6 +200,8 @@ class FollowerCTPlanner(CostTracerPlanner, _PathFollowing):
         super().__init__(grid, rng, config.cost_tracer, cost_to_go)
         self.follow_config = config
         self._init_paths(grid, config.dynamic_weight, config.lanes)
+        self.escape = (StallWatch(grid, config.escape_after, config.escape_radius, config.escape_hold)
+                       if config.escape_after else None)
 
     def subgoal(self, observation: Observation) -> Cell:
         """Re-plan and return the subgoal: ``lookahead`` cells along the path (the goal if the
@@ -203,6 +216,8 @@ class FollowerCTPlanner(CostTracerPlanner, _PathFollowing):
         sub = self.subgoal(observation)
         pos = np.array([observation.position])
         d_far = int(ctx.distances(pos, np.array([observation.goal]))[0])
+        if self.escape is not None:
+            sub = self.escape.update(observation, d_far, self.cost_to_go.field(observation.goal)) or sub
         d_sub = int(ctx.distances(pos, np.array([sub]))[0])
         if d_sub >= UNREACHABLE:
             return observation.goal, d_best_far

@@ -29,7 +29,8 @@ Memory: the planner keeps its own ``d_best`` (the smallest distance to the curre
 was assigned), reset when ``observation.goal_index`` changes, and for cycle breaking its last
 ``cycle_breaking`` observations (own cell and goal, the seen robots' cells and goals,
 ``d_best``); with ``guidance = "congestion"`` also its counts of robots seen per cell since its
-goal was assigned (:class:`~mats_ros.core.congestion.SeenCounts`). Nothing else reaches the next
+goal was assigned (:class:`~mats_ros.core.congestion.SeenCounts`), and with ``escape_after > 0`` its
+steps without progress and escape cell (:class:`~mats_ros.core.escape.StallWatch`). Nothing else reaches the next
 decision (``last_result`` and ``last_model`` keep the last one for inspection and distillation).
 """
 
@@ -47,6 +48,7 @@ from ..core.distances import CostToGo
 from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
 from ..core.congestion import SeenCounts, subgoal_on_path
+from ..core.escape import StallWatch
 from .imdp import Imdp, MapContext, imdp_robots
 from .mcts import Evaluator, MatsLpConfig, SearchResult, SituationCache, run_lockstep, search, search_coroutine
 from .shared import map_memo, shared_evaluator, shared_paths
@@ -113,6 +115,8 @@ class MatsLpPlanner:
         if config.guidance == "congestion":
             self.paths = shared_paths(grid, config.lanes)
             self.seen = SeenCounts(grid.shape)
+        self.escape = (StallWatch(grid, config.escape_after, config.escape_radius, config.escape_hold)
+                       if config.escape_after and config.guidance == "congestion" else None)
         #: the congestion-aware path of the last decision (``guidance="congestion"``), else []
         self.last_path: list[Cell] = []
         #: the planning robot's IMDP target of the last decision (its goal without guidance)
@@ -151,6 +155,9 @@ class MatsLpPlanner:
         path = self.paths.path(observation.position, observation.goal, counts, c.dynamic_weight)
         self.last_path = path
         own = subgoal_on_path(path, observation.goal, c.lookahead)
+        if self.escape is not None:
+            d_now = self.map_ctx.cost_to_go.distance(observation.position, observation.goal)
+            own = self.escape.update(observation, d_now, self.map_ctx.cost_to_go.field(observation.goal)) or own
         self.last_subgoal = own
         subgoals: list[Optional[Cell]] = [own]
         for cell, goal in robots[1:]:

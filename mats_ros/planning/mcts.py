@@ -142,6 +142,13 @@ class MatsLpConfig:
             ``subgoal`` (getting closer than its best to the subgoal; the network's progress
             signal still shows its stagnation toward its goal) or ``goal`` (the goal distance,
             as the paper; only the cost channel points at the subgoal).
+        escape_after: not in the paper; with ``congestion``, the jam escape
+            (:mod:`mats_ros.core.escape`): after this many steps without getting closer to its
+            goal the robot's IMDP target becomes the least crowded cell within
+            ``escape_radius`` moves that it can reach around the robots it sees, for at most
+            ``escape_hold`` steps (until it stands there or gets closer to its goal than ever).
+            ``0`` (default): off.
+        escape_radius, escape_hold: see ``escape_after``.
     """
 
     expansions: int = 250
@@ -168,6 +175,9 @@ class MatsLpConfig:
     lanes: float = 0.0
     guide_others: str = "goal"
     progress: str = "subgoal"
+    escape_after: int = 0
+    escape_radius: int = 5
+    escape_hold: int = 8
 
     def __post_init__(self) -> None:
         def need(name: str, ok: bool, what: str) -> None:
@@ -207,6 +217,11 @@ class MatsLpConfig:
         need("lanes", is_num(self.lanes) and self.lanes >= 0, "a number >= 0")
         need("guide_others", self.guide_others in GUIDE_OTHERS_CHOICES, f"one of {GUIDE_OTHERS_CHOICES}")
         need("progress", self.progress in PROGRESS_CHOICES, f"one of {PROGRESS_CHOICES}")
+        need("escape_after", is_int(self.escape_after) and self.escape_after >= 0, "an integer >= 0")
+        need("escape_after", self.escape_after == 0 or self.guidance == "congestion",
+             "0 unless guidance is 'congestion' (the escape replaces the guided target)")
+        need("escape_radius", is_int(self.escape_radius) and self.escape_radius >= 1, "an integer >= 1")
+        need("escape_hold", is_int(self.escape_hold) and self.escape_hold >= 1, "an integer >= 1")
 
     def prior_threshold(self, timed: bool) -> int:
         """The ``prior_below`` in force for a search that was (``timed``) or was not under a clock."""
