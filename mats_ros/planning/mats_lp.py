@@ -141,22 +141,23 @@ class MatsLpPlanner:
             model = Imdp.from_observation(self.map_ctx, observation, self.d_best, c.imdp_radius, c.reward, c.on_goal)
         else:
             robots = imdp_robots(self.map_ctx, observation, c.imdp_radius)
-            model = Imdp(self.map_ctx, robots, self.d_best, c.reward, c.on_goal, self._subgoals(observation, robots),
-                         c.progress)
+            model = Imdp(self.map_ctx, robots, self.d_best, c.reward, c.on_goal,
+                         self._subgoals(observation, robots, d_now), c.progress)
         self.last_model = model
         return model
 
-    def _subgoals(self, observation: Observation, robots: list[tuple[Cell, Cell]]) -> list[Optional[Cell]]:
+    def _subgoals(self, observation: Observation, robots: list[tuple[Cell, Cell]],
+                  d_now: int) -> list[Optional[Cell]]:
         """Per IMDP robot its guided target (``guidance="congestion"``): for this robot the cell
         ``lookahead`` along its re-planned congestion-aware path (its memory updated with
-        ``observation`` first), for the others by ``guide_others`` (``None``: its goal)."""
+        ``observation`` first) or, when the jam escape fires (``d_now``: its distance to its goal in
+        moves), the escape cell; for the others by ``guide_others`` (``None``: its goal)."""
         c = self.config
         counts = self.seen.update(observation)
         path = self.paths.path(observation.position, observation.goal, counts, c.dynamic_weight)
         self.last_path = path
         own = subgoal_on_path(path, observation.goal, c.lookahead)
         if self.escape is not None:
-            d_now = self.map_ctx.cost_to_go.distance(observation.position, observation.goal)
             own = self.escape.update(observation, d_now, self.map_ctx.cost_to_go.field(observation.goal)) or own
         self.last_subgoal = own
         subgoals: list[Optional[Cell]] = [own]
