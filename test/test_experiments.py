@@ -120,3 +120,23 @@ def test_group_prefixes_run_part_of_a_family_and_the_rest_later_into_the_same_cs
     assert log[-1].startswith("dense: 0 episodes to run (3 already in")
     with pytest.raises(ValueError, match="no group of 'dense' starts with 'city'; groups: 'maze 17-21'"):
         ex.run_family("dense", ["greedy"], tmp_path, quick=True, progress=False, groups=["city"])
+
+
+def test_heldout_family_is_ten_random_maps_disjoint_from_the_dense_and_tuning_maps():
+    from mats_ros.core.maps import benchmark_random_name
+
+    planners = ex.family_planners("heldout")
+    assert [ex.parse_planner(p).label for p in planners] == [
+        "mats-lp", "mats-lp-congestion-escape16", "follower-ct-la3-distilled", "mats-lp-congestion"]
+    assert ex.parse_planner(planners[1]).options == {"escape_after": "16"}
+    eps = ex.episodes("heldout", list(planners))
+    assert len(eps) == 10 * 4 and {(e.agents, e.seed, e.steps) for e in eps} == {(64, 0, 256)}
+    assert {e.group for e in eps} == {"random 17-21 held-out"}
+    held = {e.map for e in eps}
+    dense = {e.map for e in ex.episodes("dense", ["greedy"]) if e.map.startswith("scatter-")}
+    tuning = {benchmark_random_name(s) for s in (10, 11, 12)}
+    assert len(held) == 10 and not held & dense and not held & tuning
+    assert {m.rsplit("-", 1)[1] for m in held} == {str(s) for s in range(13, 23)}
+    assert [e.planner for e in eps[:10]] == ["mats-lp"] * 10   # slowest first: two workers end together
+    quick = ex.episodes("heldout", ["greedy"], quick=True)
+    assert [(e.map, e.steps) for e in quick] == [(benchmark_random_name(13), 16)]

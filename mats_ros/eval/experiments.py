@@ -20,6 +20,10 @@ Families (``FAMILIES``; 512 steps each, as in the paper):
   and 001; test_core_maps.py). Default
   planners: ``DENSE_PLANNERS`` (congestion-aware MATS-LP with and without one-way lanes, the
   paper's MATS-LP, CostTracer alone, the Follower-style baselines, the best with lanes too).
+- ``heldout`` (256 steps): 64 robots on 10 more random maps of 17-21 cells, map seeds 13-22
+  (``HELDOUT_MAPS``: no planner option was chosen on them; seeds 0-9 are ``dense``'s, 10-12 the
+  tuning maps), instance seed 0. Default planners: ``HELDOUT_PLANNERS`` (the paper's MATS-LP,
+  congestion-aware MATS-LP with and without the jam escape, the distilled Follower-style baseline).
 
 ``--quick`` runs a reduced grid of each family (64 steps, fewer maps, robots and seeds; ``dense``:
 16 steps, one instance of each of its three map kinds) that finishes in minutes; its numbers
@@ -50,6 +54,9 @@ DENSE_PLANNERS = ("mats-lp-lanes", "mats-lp-congestion", "mats-lp", "cost-tracer
                   "follower-ct@follower-ct-la3:lookahead=3",
                   "follower-ct@follower-ct-la3-distilled:lookahead=3;weights=costtracer-distilled",
                   "follower-ct@follower-ct-la3-distilled-lanes4:lookahead=3;weights=costtracer-distilled;lanes=4")
+HELDOUT_PLANNERS = ("mats-lp", "mats-lp-congestion@mats-lp-congestion-escape16:escape_after=16",
+                    "follower-ct@follower-ct-la3-distilled:lookahead=3;weights=costtracer-distilled",
+                    "mats-lp-congestion")
 CSV_FIELDS = ("family", "group", "map", "agents", "seed", "planner", "steps", "throughput", "goals_reached",
               "ms_per_decision", "wall_s")
 
@@ -100,7 +107,8 @@ def _maze_agents(size: int, counts: Sequence[int]) -> list[int]:
 
 def family_planners(family: str) -> tuple[str, ...]:
     """The planner specs a family runs when none are given."""
-    return {"ablation": ABLATION_PLANNERS, "dense": DENSE_PLANNERS}.get(family, DEFAULT_PLANNERS)
+    return {"ablation": ABLATION_PLANNERS, "dense": DENSE_PLANNERS,
+            "heldout": HELDOUT_PLANNERS}.get(family, DEFAULT_PLANNERS)
 
 
 DENSE_WAREHOUSE_AGENTS = (96, 128, 192)
@@ -108,6 +116,7 @@ DENSE_WAREHOUSE_SEEDS = range(5)
 DENSE_SMALL_MAPS = range(10)        # map seeds of the 17-21 cell random maps and mazes
 DENSE_SMALL_AGENTS = 64
 DENSE_STEPS = 256
+HELDOUT_MAPS = range(13, 23)        # map seeds of the held-out random maps
 
 
 def _dense_episodes(planners: Sequence[str], quick: bool) -> list[Episode]:
@@ -124,12 +133,25 @@ def _dense_episodes(planners: Sequence[str], quick: bool) -> list[Episode]:
     return out
 
 
+def _heldout_episodes(planners: Sequence[str], quick: bool) -> list[Episode]:
+    """Planner-major order: the slowest planner (listed first) starts first, so two workers
+    finish close together."""
+    from ..core.maps import benchmark_random_name
+
+    steps = 16 if quick else DENSE_STEPS
+    maps = HELDOUT_MAPS[:1] if quick else HELDOUT_MAPS
+    return [Episode("heldout", "random 17-21 held-out", benchmark_random_name(m), DENSE_SMALL_AGENTS, 0, p, steps)
+            for p in planners for m in maps]
+
+
 def episodes(family: str, planners: Sequence[str], quick: bool = False) -> list[Episode]:
     """Every episode of a family (see the module docstring)."""
     steps = 64 if quick else 512
     out: list[Episode] = []
     if family == "dense":
         return _dense_episodes(planners, quick)
+    if family == "heldout":
+        return _heldout_episodes(planners, quick)
     if family == "random":
         densities = (10, 30) if quick else (0, 10, 20, 30)
         maps = range(2) if quick else range(10)
@@ -173,6 +195,7 @@ FAMILIES = {
     "ablation": "warehouse: CostTracer, MATS-LP and its ablations",
     "dense": "256 steps: the warehouse, 5 instances, 96/128/192 robots; 64 robots on 10 random maps and "
              "10 mazes of 17-21 cells (the POGEMA benchmark's generators)",
+    "heldout": "256 steps: 64 robots on 10 random maps of 17-21 cells (map seeds 13-22) no option was tuned on",
 }
 
 
