@@ -57,6 +57,8 @@ DENSE_PLANNERS = ("mats-lp-lanes", "mats-lp-congestion", "mats-lp", "cost-tracer
 HELDOUT_PLANNERS = ("mats-lp", "mats-lp-congestion@mats-lp-congestion-escape16:escape_after=16",
                     "follower-ct@follower-ct-la3-distilled:lookahead=3;weights=costtracer-distilled",
                     "mats-lp-congestion")
+# Families whose default planners are not DEFAULT_PLANNERS.
+FAMILY_PLANNERS = {"ablation": ABLATION_PLANNERS, "dense": DENSE_PLANNERS, "heldout": HELDOUT_PLANNERS}
 CSV_FIELDS = ("family", "group", "map", "agents", "seed", "planner", "steps", "throughput", "goals_reached",
               "ms_per_decision", "wall_s")
 
@@ -107,8 +109,7 @@ def _maze_agents(size: int, counts: Sequence[int]) -> list[int]:
 
 def family_planners(family: str) -> tuple[str, ...]:
     """The planner specs a family runs when none are given."""
-    return {"ablation": ABLATION_PLANNERS, "dense": DENSE_PLANNERS,
-            "heldout": HELDOUT_PLANNERS}.get(family, DEFAULT_PLANNERS)
+    return FAMILY_PLANNERS.get(family, DEFAULT_PLANNERS)
 
 
 DENSE_WAREHOUSE_AGENTS = (96, 128, 192)

@@ -13,14 +13,14 @@ from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from .experiments import ABLATION_PLANNERS, DEFAULT_PLANNERS, DENSE_PLANNERS, FAMILIES, HELDOUT_PLANNERS
+    from .experiments import DEFAULT_PLANNERS, FAMILIES, FAMILY_PLANNERS
 
     p.add_argument("family", choices=sorted(FAMILIES), help="; ".join(f"{k}: {v}" for k, v in FAMILIES.items()).replace("%", "%%"))
     p.add_argument("--quick", action="store_true", help="reduced grid (64 steps, fewer maps/robots/seeds; "
                    "dense: 16 steps, one instance per map kind)")
     p.add_argument("--planners", help="comma-separated planner specs, name[@label][:key=value;key=value] "
-                   f"(default: {','.join(DEFAULT_PLANNERS)}; ablation: {','.join(ABLATION_PLANNERS)}; "
-                   f"dense: {','.join(DENSE_PLANNERS)}; heldout: {','.join(HELDOUT_PLANNERS)})")
+                   f"(default: {','.join(DEFAULT_PLANNERS)}; "
+                   + "; ".join(f"{f}: {','.join(ps)}" for f, ps in FAMILY_PLANNERS.items()) + ")")
     p.add_argument("--out", default="experiments", help="output directory (default: ./experiments)")
     p.add_argument("--jobs", type=int, default=1, help="episodes run in parallel processes (default 1)")
     p.add_argument("--group", action="append", default=[], metavar="PREFIX",
