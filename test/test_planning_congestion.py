@@ -11,8 +11,8 @@ import pytest
 from mats_ros.core.grid import GridMap
 from mats_ros.core.maps import parse_pogema_text
 from mats_ros.core.observation import Observation
-from mats_ros.core.congestion import (CongestionPaths, SeenCounts, against_lane, compute_static_penalty,
-                                      static_penalty)
+from mats_ros.core.congestion import (CongestionPaths, ParkedRobots, SeenCounts, against_lane,
+                                      compute_static_penalty, entry_surcharge, static_penalty)
 
 # Two routes from (0, 0) to (0, 6): the top row (6 steps) and round the bottom (10 steps).
 RING = "......." "\n" ".#####." "\n" "......."
@@ -118,6 +118,34 @@ def test_the_path_detours_round_a_cell_where_robots_were_seen_repeatedly():
     assert paths.path((0, 0), (0, 6), seen.counts, dynamic_weight=0.0) == TOP
     seen.update(Observation(0, 10, (0, 0), (0, 6), 1, ()))  # a new goal: the sightings are forgotten
     assert paths.path((0, 0), (0, 6), seen.counts) == TOP
+
+
+def test_a_cell_is_parked_after_that_many_consecutive_sightings_and_freed_by_one_without():
+    parked = ParkedRobots((3, 7), after=3)
+    standing = (((0, 3), (2, 2)),)
+    assert not parked.update(Observation(0, 0, (0, 0), (0, 6), 0, standing)).any()
+    assert not parked.update(Observation(0, 1, (0, 0), (0, 6), 0, standing + (((2, 1), (0, 0)),))).any()
+    now = parked.update(Observation(0, 2, (0, 0), (0, 6), 0, standing + (((2, 1), (0, 0)),)))
+    assert now[0, 3] and now.sum() == 1  # (2, 1) was seen twice only
+    # a new goal does not matter (what is parked is the present), an empty sighting does
+    assert parked.update(Observation(0, 3, (0, 0), (0, 6), 1, standing))[0, 3]
+    assert not parked.update(Observation(0, 4, (0, 0), (0, 6), 1, ())).any()
+    assert parked.steps.sum() == 0
+    with pytest.raises(ValueError, match="after must be an integer >= 1"):
+        ParkedRobots((3, 7), after=0)
+
+
+def test_the_path_goes_round_a_parked_robot_that_sightings_alone_would_pass():
+    grid = parse_pogema_text(RING)
+    paths = CongestionPaths(grid)
+    seen, parked = SeenCounts(grid.shape), ParkedRobots(grid.shape, after=3)
+    for t in range(3):  # three sightings cost 3: the detour costs at least 4 more
+        o = Observation(0, t, (0, 0), (0, 6), 0, (((0, 3), (0, 0)),))
+        counts, now = seen.update(o), parked.update(o)
+    assert paths.path((0, 0), (0, 6), counts) == TOP
+    assert paths.path((0, 0), (0, 6), entry_surcharge(counts, 1.0, now, 10.0), 1.0) == BOTTOM
+    assert paths.path((0, 0), (0, 6), entry_surcharge(counts, 1.0, now, 0.0), 1.0) == TOP
+    np.testing.assert_array_equal(entry_surcharge(counts, 2.0, None, 10.0), 2.0 * counts)
 
 
 def test_astar_finds_the_dijkstra_optimum_on_random_maps():

@@ -33,6 +33,10 @@ def test_both_planners_are_registered_and_refuse_bad_options_by_name():
     for name in ("follower", "follower-ct"):
         with pytest.raises(ValueError, match=f"{name} config 'lanes' must be a number >= 0"):
             make_planner(name, grid, 0, {"lanes": -0.5})
+        with pytest.raises(ValueError, match=f"{name} config 'parked_after' must be an integer >= 0"):
+            make_planner(name, grid, 0, {"parked_after": -1})
+        with pytest.raises(ValueError, match=f"{name} config 'parked_weight' must be a number >= 0"):
+            make_planner(name, grid, 0, {"parked_weight": "-3"})
     with pytest.raises(ValueError, match="unknown config key.*lookahead"):
         make_planner("follower", grid, 0, {"lookahead": 2})
     with pytest.raises(ValueError, match="follower-ct config 'lookahead' must be an integer >= 1"):
@@ -50,6 +54,17 @@ def test_follower_takes_the_next_path_cell_and_detours_after_repeated_sightings(
     assert a == DOWN and p.last_path[1] == (1, 0)
     # a new goal assignment forgets the sightings
     assert p.act(obs(10, (0, 0), (0, 6), k=1)) == RIGHT
+
+
+def test_follower_goes_round_a_robot_parked_on_its_way_once_it_has_stood_there_long_enough():
+    grid = parse_pogema_text(RING)
+    p = make_planner("follower", grid, 0, {"parked_after": 3, "parked_weight": 10}, np.random.default_rng(0))
+    plain = make_planner("follower", grid, 0, {}, np.random.default_rng(0))
+    standing = [((0, 3), (0, 3))]
+    moves = [(p.act(obs(t, (0, 0), (0, 6), standing)), plain.act(obs(t, (0, 0), (0, 6), standing)))
+             for t in range(3)]
+    assert moves[:2] == [(RIGHT, RIGHT)] * 2  # not parked yet: both take the short way
+    assert moves[2] == (DOWN, RIGHT) and p.last_path[1] == (1, 0)
 
 
 def test_follower_follows_a_robot_that_leaves_and_yields_to_one_that_comes_head_on():

@@ -97,6 +97,19 @@ def test_lookahead_and_dynamic_weight_shape_the_subgoal():
     assert p.last_subgoal == (0, 3)
 
 
+def test_a_parked_robot_turns_the_subgoal_onto_the_detour_sooner_than_sightings_do():
+    grid = parse_pogema_text(RING)
+    crowded = [((0, 3), (0, 3))]
+    parked, plain = guided_planner(grid, parked_after=3), guided_planner(grid)
+    subgoals = []
+    for t in range(3):
+        parked._model(obs(t, (0, 0), (0, 6), crowded))
+        plain._model(obs(t, (0, 0), (0, 6), crowded))
+        subgoals.append((parked.last_subgoal, plain.last_subgoal))
+    assert subgoals == [((0, 3), (0, 3)), ((0, 3), (0, 3)), ((2, 1), (0, 3))]
+    assert MatsLpConfig().parked_after == 0 and make_planner("mats-lp-congestion", grid, 0, {}).parked is None
+
+
 def test_lanes_steer_the_subgoal_onto_the_row_that_runs_the_robots_way():
     grid = GridMap("two-rows", np.zeros((2, 9), dtype=bool))
     # row 1 is a westbound lane: eastward, the path climbs to row 0 (eastbound) and the
@@ -124,7 +137,7 @@ def test_guide_others_static_gives_the_other_robots_their_static_path_subgoal():
     assert plain_others.feature_goals[1] == other_goal
 
 
-@pytest.mark.parametrize("options", [{}, {"guide_others": "static"}, {"progress": "goal"}])
+@pytest.mark.parametrize("options", [{}, {"guide_others": "static"}, {"progress": "goal"}, {"parked_after": 2}])
 def test_guided_lockstep_batch_decides_exactly_as_act(options):
     grid = load_map("random-16-15-1")
     cfg = MatsLpConfig(expansions=25, guidance="congestion", **options)
@@ -251,6 +264,9 @@ def test_the_default_is_the_papers_target_and_the_variant_is_registered():
     ("lanes", float("inf"), "a number >= 0"),
     ("guide_others", "all", "one of ('goal', 'static')"),
     ("progress", "far", "one of ('subgoal', 'goal')"),
+    ("parked_after", -1, "an integer >= 0"),
+    ("parked_after", 3, "0 unless guidance is 'congestion'"),
+    ("parked_weight", -2.0, "a number >= 0"),
 ])
 def test_guidance_options_are_validated_by_name(field, value, message):
     with pytest.raises(ValueError, match=re.escape(f"MatsLpConfig.{field} must be {message}")):

@@ -1,6 +1,6 @@
 """Congestion-aware paths (Follower's path layer): a static penalty, a seen-robot memory, A*.
 
-Four parts, all on one map's 4-connected free cells, cells ``(row, col)``:
+Five parts, all on one map's 4-connected free cells, cells ``(row, col)``:
 
 - :func:`static_penalty`: ``float64 [H, W]``, for each free cell ``c`` the ratio
   ``max_avg / avg(c)``, where ``avg(c)`` is the mean BFS distance (steps) from ``c`` to the
@@ -11,6 +11,10 @@ Four parts, all on one map's 4-connected free cells, cells ``(row, col)``:
 - :class:`SeenCounts`: one robot's dynamic penalty memory, ``float64 [H, W]`` counts of how many
   times it has seen another robot in each cell (its own observations only, one count per robot
   per step), cleared when its goal changes (``Observation.goal_index``).
+- :class:`ParkedRobots`: one robot's count, per cell it sees, of consecutive observations with
+  a robot standing there; :func:`entry_surcharge` adds ``parked_weight`` to the entry cost of
+  the cells where that count reached ``after`` (a robot that has stood still that long is, for
+  the next moves, nearly an obstacle; off unless a planner's ``parked_after`` is set).
 - :class:`CongestionPaths`: A* from a cell to a goal where the move ``u -> v`` costs
   ``static[v] + lanes * against_lane(u, v) + dynamic_weight * seen[v]``; its heuristic is the
   exact cost without the dynamic part from every cell to the goal (one Dijkstra from the goal
@@ -134,6 +138,44 @@ class SeenCounts:
         for (r, c), _ in observation.others:
             self.counts[r, c] += 1.0
         return self.counts
+
+
+class ParkedRobots:
+    """One robot's view of which cells hold a robot that has stood still for a while.
+
+    ``steps``: ``float64 [H, W]``; ``steps[r, c]`` is the number of consecutive observations,
+    up to the last one given to :meth:`update`, in which this robot saw another robot on cell
+    ``(r, c)`` (0 where it sees no robot now, cells out of its view included). A cell is
+    *parked* once ``steps >= after``. Which robot stands there does not matter (observations
+    carry no robot ids), so two robots taking turns on a cell count as one that stays.
+    """
+
+    def __init__(self, shape: tuple[int, int], after: int):
+        if isinstance(after, bool) or not isinstance(after, (int, np.integer)) or after < 1:
+            raise ValueError(f"ParkedRobots after must be an integer >= 1, got {after!r}")
+        self.after = int(after)
+        self.steps = np.zeros(shape, dtype=np.float64)
+        self._now = np.zeros(shape, dtype=bool)
+
+    def update(self, observation: Observation) -> np.ndarray:
+        """Take this step's observation; returns ``parked``: ``bool [H, W]``."""
+        self._now.fill(False)
+        for (r, c), _ in observation.others:
+            self._now[r, c] = True
+        self.steps += 1.0
+        self.steps[~self._now] = 0.0
+        return self.steps >= self.after
+
+
+def entry_surcharge(counts: np.ndarray, dynamic_weight: float, parked: np.ndarray | None = None,
+                    parked_weight: float = 0.0) -> np.ndarray:
+    """``float64 [H, W]``: the dynamic part of a cell's entry cost, ``dynamic_weight * counts``
+    plus ``parked_weight`` on every parked cell (``parked``: ``bool [H, W]``, or ``None``).
+    Pass it to :meth:`CongestionPaths.path` with ``dynamic_weight=1``."""
+    out = dynamic_weight * counts if dynamic_weight != 1.0 else counts.copy()
+    if parked is not None and parked_weight:
+        out += parked_weight * parked
+    return out
 
 
 class CongestionPaths:

@@ -28,7 +28,10 @@ Only the robot's own observations and its memory of them are used.
 
 Config keys, ``follower``: ``dynamic_weight`` (float >= 0, default 1), ``yield_prob`` (0..1,
 default 0.5), ``lanes`` (float >= 0, default 0: the path's surcharge per move against the map's
-one-way lane pattern, :func:`~mats_ros.core.congestion.against_lane`). ``follower-ct``:
+one-way lane pattern, :func:`~mats_ros.core.congestion.against_lane`), ``parked_after`` (int >= 0,
+default 0 = off) and ``parked_weight`` (float >= 0, default 10): a cell the robot has seen occupied
+in ``parked_after`` consecutive observations costs the path ``parked_weight`` more to enter
+(:class:`~mats_ros.core.congestion.ParkedRobots`). ``follower-ct``: the parked keys and
 ``dynamic_weight``, ``lanes``, ``lookahead`` (int >= 1, default 1), the jam escape
 (:mod:`mats_ros.core.escape`: ``escape_after``, int >= 0, default 0 = off; ``escape_radius``
 and ``escape_hold``, ints >= 1, default 5 and 8: after ``escape_after`` steps without progress
@@ -44,7 +47,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from ..core.actions import MOVES
-from ..core.congestion import SeenCounts, subgoal_on_path
+from ..core.congestion import ParkedRobots, SeenCounts, entry_surcharge, subgoal_on_path
 from ..core.config import config_from_dict
 from ..core.distances import UNREACHABLE, CostToGo
 from ..core.escape import StallWatch
@@ -60,6 +63,12 @@ def _check_weight(label: str, value: Any, key: str = "dynamic_weight") -> None:
         raise ValueError(f"{label} config {key!r} must be a number >= 0 (finite), got {value!r}")
 
 
+def _check_parked(label: str, after: Any, weight: Any) -> None:
+    if isinstance(after, bool) or not isinstance(after, int) or after < 0:
+        raise ValueError(f"{label} config 'parked_after' must be an integer >= 0, got {after!r}")
+    _check_weight(label, weight, "parked_weight")
+
+
 @dataclass(frozen=True)
 class FollowerConfig:
     """Options of the ``follower`` planner (see the module docstring)."""
@@ -67,10 +76,13 @@ class FollowerConfig:
     dynamic_weight: float = 1.0
     yield_prob: float = 0.5
     lanes: float = 0.0
+    parked_after: int = 0
+    parked_weight: float = 10.0
 
     def __post_init__(self) -> None:
         _check_weight("follower", self.dynamic_weight)
         _check_weight("follower", self.lanes, "lanes")
+        _check_parked("follower", self.parked_after, self.parked_weight)
         if isinstance(self.yield_prob, bool) or not isinstance(self.yield_prob, (int, float)) \
                 or not 0 <= self.yield_prob <= 1:
             raise ValueError(f"follower config 'yield_prob' must be a number in [0, 1], got {self.yield_prob!r}")
@@ -94,10 +106,13 @@ class FollowerCTConfig:
     escape_after: int = 0
     escape_radius: int = 5
     escape_hold: int = 8
+    parked_after: int = 0
+    parked_weight: float = 10.0
 
     def __post_init__(self) -> None:
         _check_weight("follower-ct", self.dynamic_weight)
         _check_weight("follower-ct", self.lanes, "lanes")
+        _check_parked("follower-ct", self.parked_after, self.parked_weight)
         if isinstance(self.lookahead, bool) or not isinstance(self.lookahead, int) or self.lookahead < 1:
             raise ValueError(f"follower-ct config 'lookahead' must be an integer >= 1, got {self.lookahead!r}")
         for key, low in (("escape_after", 0), ("escape_radius", 1), ("escape_hold", 1)):
@@ -121,17 +136,24 @@ class FollowerCTConfig:
 class _PathFollowing:
     """The path layer both planners share: memory of seen robots, re-planned path, subgoal."""
 
-    def _init_paths(self, grid: GridMap, dynamic_weight: float, lanes: float = 0.0) -> None:
+    def _init_paths(self, grid: GridMap, dynamic_weight: float, lanes: float = 0.0,
+                    parked_after: int = 0, parked_weight: float = 0.0) -> None:
         self.paths = shared_paths(grid, lanes)
         self.seen = SeenCounts(grid.shape)
         self.dynamic_weight = float(dynamic_weight)
+        self.parked = ParkedRobots(grid.shape, parked_after) if parked_after else None
+        self.parked_weight = float(parked_weight)
         self.last_path: list[Cell] = []
 
     def _plan(self, observation: Observation) -> list[Cell]:
         """Update the memory with ``observation`` and return the congestion-aware path
         (``[position, ..., goal]``; ``[]`` if the goal cannot be reached)."""
         counts = self.seen.update(observation)
-        self.last_path = self.paths.path(observation.position, observation.goal, counts, self.dynamic_weight)
+        if self.parked is None:
+            self.last_path = self.paths.path(observation.position, observation.goal, counts, self.dynamic_weight)
+        else:
+            extra = entry_surcharge(counts, self.dynamic_weight, self.parked.update(observation), self.parked_weight)
+            self.last_path = self.paths.path(observation.position, observation.goal, extra, 1.0)
         return self.last_path
 
 
@@ -144,7 +166,7 @@ class FollowerPlanner(_PathFollowing):
         self.rng = rng
         self.config = config
         self.cost_to_go = cost_to_go or CostToGo(grid)
-        self._init_paths(grid, config.dynamic_weight, config.lanes)
+        self._init_paths(grid, config.dynamic_weight, config.lanes, config.parked_after, config.parked_weight)
 
     def act(self, observation: Observation) -> int:
         path = self._plan(observation)
@@ -199,7 +221,7 @@ class FollowerCTPlanner(CostTracerPlanner, _PathFollowing):
                  cost_to_go: CostToGo | None = None):
         super().__init__(grid, rng, config.cost_tracer, cost_to_go)
         self.follow_config = config
-        self._init_paths(grid, config.dynamic_weight, config.lanes)
+        self._init_paths(grid, config.dynamic_weight, config.lanes, config.parked_after, config.parked_weight)
         self.escape = (StallWatch(grid, config.escape_after, config.escape_radius, config.escape_hold)
                        if config.escape_after else None)
 

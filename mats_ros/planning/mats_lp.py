@@ -29,9 +29,11 @@ Memory: the planner keeps its own ``d_best`` (the smallest distance to the curre
 was assigned), reset when ``observation.goal_index`` changes, and for cycle breaking its last
 ``cycle_breaking`` observations (own cell and goal, the seen robots' cells and goals,
 ``d_best``); with ``guidance = "congestion"`` also its counts of robots seen per cell since its
-goal was assigned (:class:`~mats_ros.core.congestion.SeenCounts`), and with ``escape_after > 0`` its
-steps without progress and escape cell (:class:`~mats_ros.core.escape.StallWatch`). Nothing else reaches the next
-decision (``last_result`` and ``last_model`` keep the last one for inspection and distillation).
+goal was assigned (:class:`~mats_ros.core.congestion.SeenCounts`), with ``escape_after > 0`` its
+steps without progress and escape cell (:class:`~mats_ros.core.escape.StallWatch`), and with
+``parked_after > 0`` how long it has seen each cell occupied
+(:class:`~mats_ros.core.congestion.ParkedRobots`). Nothing else reaches the next decision
+(``last_result`` and ``last_model`` keep the last one for inspection and distillation).
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ from ..core.config import config_from_dict
 from ..core.distances import CostToGo
 from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
-from ..core.congestion import SeenCounts, subgoal_on_path
+from ..core.congestion import ParkedRobots, SeenCounts, entry_surcharge, subgoal_on_path
 from ..core.escape import StallWatch
 from .imdp import Imdp, MapContext, imdp_robots
 from .mcts import Evaluator, MatsLpConfig, SearchResult, SituationCache, run_lockstep, search, search_coroutine
@@ -117,6 +119,8 @@ class MatsLpPlanner:
             self.seen = SeenCounts(grid.shape)
         self.escape = (StallWatch(grid, config.escape_after, config.escape_radius, config.escape_hold)
                        if config.escape_after and config.guidance == "congestion" else None)
+        self.parked = (ParkedRobots(grid.shape, config.parked_after)
+                       if config.parked_after and config.guidance == "congestion" else None)
         #: the congestion-aware path of the last decision (``guidance="congestion"``), else []
         self.last_path: list[Cell] = []
         #: the planning robot's IMDP target of the last decision (its goal without guidance)
@@ -154,7 +158,11 @@ class MatsLpPlanner:
         moves), the escape cell; for the others by ``guide_others`` (``None``: its goal)."""
         c = self.config
         counts = self.seen.update(observation)
-        path = self.paths.path(observation.position, observation.goal, counts, c.dynamic_weight)
+        if self.parked is None:
+            path = self.paths.path(observation.position, observation.goal, counts, c.dynamic_weight)
+        else:
+            extra = entry_surcharge(counts, c.dynamic_weight, self.parked.update(observation), c.parked_weight)
+            path = self.paths.path(observation.position, observation.goal, extra, 1.0)
         self.last_path = path
         own = subgoal_on_path(path, observation.goal, c.lookahead)
         if self.escape is not None:

@@ -149,6 +149,11 @@ class MatsLpConfig:
             ``escape_hold`` steps (until it stands there or gets closer to its goal than ever).
             ``0`` (default): off.
         escape_radius, escape_hold: see ``escape_after``.
+        parked_after: not in the paper; with ``congestion``, a cell where this robot has seen a
+            robot in this many consecutive observations counts as parked
+            (:class:`~mats_ros.core.congestion.ParkedRobots`) and costs ``parked_weight``
+            more to enter on the path; ``0`` (default): off.
+        parked_weight: see ``parked_after`` (penalised steps, ``>= 0``).
     """
 
     expansions: int = 250
@@ -178,6 +183,8 @@ class MatsLpConfig:
     escape_after: int = 0
     escape_radius: int = 5
     escape_hold: int = 8
+    parked_after: int = 0
+    parked_weight: float = 10.0
 
     def __post_init__(self) -> None:
         def need(name: str, ok: bool, what: str) -> None:
@@ -222,6 +229,10 @@ class MatsLpConfig:
              "0 unless guidance is 'congestion' (the escape replaces the guided target)")
         need("escape_radius", is_int(self.escape_radius) and self.escape_radius >= 1, "an integer >= 1")
         need("escape_hold", is_int(self.escape_hold) and self.escape_hold >= 1, "an integer >= 1")
+        need("parked_after", is_int(self.parked_after) and self.parked_after >= 0, "an integer >= 0")
+        need("parked_after", self.parked_after == 0 or self.guidance == "congestion",
+             "0 unless guidance is 'congestion' (it changes the guided path)")
+        need("parked_weight", is_num(self.parked_weight) and self.parked_weight >= 0, "a number >= 0")
 
     def prior_threshold(self, timed: bool) -> int:
         """The ``prior_below`` in force for a search that was (``timed``) or was not under a clock."""
