@@ -14,7 +14,8 @@ Five parts, all on one map's 4-connected free cells, cells ``(row, col)``:
 - :class:`ParkedRobots`: one robot's count, per cell it sees, of consecutive observations with
   a robot standing there; :func:`entry_surcharge` adds ``parked_weight`` to the entry cost of
   the cells where that count reached ``after`` (a robot that has stood still that long is, for
-  the next moves, nearly an obstacle; off unless a planner's ``parked_after`` is set).
+  the next moves, nearly an obstacle; off unless a planner's ``parked_after`` is set), and
+  :func:`remembered_path` updates both memories and re-plans, as each planner does every step.
 - :class:`CongestionPaths`: A* from a cell to a goal where the move ``u -> v`` costs
   ``static[v] + lanes * against_lane(u, v) + dynamic_weight * seen[v]``; its heuristic is the
   exact cost without the dynamic part from every cell to the goal (one Dijkstra from the goal
@@ -172,10 +173,22 @@ def entry_surcharge(counts: np.ndarray, dynamic_weight: float, parked: np.ndarra
     """``float64 [H, W]``: the dynamic part of a cell's entry cost, ``dynamic_weight * counts``
     plus ``parked_weight`` on every parked cell (``parked``: ``bool [H, W]``, or ``None``).
     Pass it to :meth:`CongestionPaths.path` with ``dynamic_weight=1``."""
-    out = dynamic_weight * counts if dynamic_weight != 1.0 else counts.copy()
+    out = dynamic_weight * counts
     if parked is not None and parked_weight:
         out += parked_weight * parked
     return out
+
+
+def remembered_path(paths: "CongestionPaths", observation: Observation, seen: SeenCounts, dynamic_weight: float,
+                    parked: Optional[ParkedRobots] = None, parked_weight: float = 0.0) -> list[Cell]:
+    """Add ``observation`` to one robot's memories (``seen``, and ``parked`` when given) and
+    return its congestion-aware path from its cell to its goal (:meth:`CongestionPaths.path`):
+    what every path-following planner re-plans each step."""
+    counts = seen.update(observation)
+    if parked is None:
+        return paths.path(observation.position, observation.goal, counts, dynamic_weight)
+    extra = entry_surcharge(counts, dynamic_weight, parked.update(observation), parked_weight)
+    return paths.path(observation.position, observation.goal, extra, 1.0)
 
 
 class CongestionPaths:

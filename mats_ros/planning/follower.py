@@ -47,7 +47,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from ..core.actions import MOVES
-from ..core.congestion import ParkedRobots, SeenCounts, entry_surcharge, subgoal_on_path
+from ..core.congestion import ParkedRobots, SeenCounts, remembered_path, subgoal_on_path
 from ..core.config import config_from_dict
 from ..core.distances import UNREACHABLE, CostToGo
 from ..core.escape import StallWatch
@@ -148,12 +148,8 @@ class _PathFollowing:
     def _plan(self, observation: Observation) -> list[Cell]:
         """Update the memory with ``observation`` and return the congestion-aware path
         (``[position, ..., goal]``; ``[]`` if the goal cannot be reached)."""
-        counts = self.seen.update(observation)
-        if self.parked is None:
-            self.last_path = self.paths.path(observation.position, observation.goal, counts, self.dynamic_weight)
-        else:
-            extra = entry_surcharge(counts, self.dynamic_weight, self.parked.update(observation), self.parked_weight)
-            self.last_path = self.paths.path(observation.position, observation.goal, extra, 1.0)
+        self.last_path = remembered_path(self.paths, observation, self.seen, self.dynamic_weight,
+                                         self.parked, self.parked_weight)
         return self.last_path
 
 

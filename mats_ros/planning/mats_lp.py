@@ -49,7 +49,7 @@ from ..core.config import config_from_dict
 from ..core.distances import CostToGo
 from ..core.grid import Cell, GridMap
 from ..core.observation import Observation
-from ..core.congestion import ParkedRobots, SeenCounts, entry_surcharge, subgoal_on_path
+from ..core.congestion import ParkedRobots, SeenCounts, remembered_path, subgoal_on_path
 from ..core.escape import StallWatch
 from .imdp import Imdp, MapContext, imdp_robots
 from .mcts import Evaluator, MatsLpConfig, SearchResult, SituationCache, run_lockstep, search, search_coroutine
@@ -157,12 +157,7 @@ class MatsLpPlanner:
         ``observation`` first) or, when the jam escape fires (``d_now``: its distance to its goal in
         moves), the escape cell; for the others by ``guide_others`` (``None``: its goal)."""
         c = self.config
-        counts = self.seen.update(observation)
-        if self.parked is None:
-            path = self.paths.path(observation.position, observation.goal, counts, c.dynamic_weight)
-        else:
-            extra = entry_surcharge(counts, c.dynamic_weight, self.parked.update(observation), c.parked_weight)
-            path = self.paths.path(observation.position, observation.goal, extra, 1.0)
+        path = remembered_path(self.paths, observation, self.seen, c.dynamic_weight, self.parked, c.parked_weight)
         self.last_path = path
         own = subgoal_on_path(path, observation.goal, c.lookahead)
         if self.escape is not None:
