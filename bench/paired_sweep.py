@@ -25,18 +25,10 @@ import math
 import statistics
 from pathlib import Path
 
+from mats_ros.core.config import parse_int_ranges
 from mats_ros.core.maps import benchmark_maze_name, benchmark_random_name, load_map
 from mats_ros.eval.experiments import parse_planner
 from mats_ros.eval.runner import run_episode
-
-
-def int_range(text: str) -> list[int]:
-    """``"0-22"`` -> ``[0, ..., 22]``; ``"3"`` -> ``[3]``; ``"1,4-5"`` -> ``[1, 4, 5]``."""
-    out: list[int] = []
-    for part in text.split(","):
-        lo, _, hi = part.partition("-")
-        out += list(range(int(lo), int(hi or lo) + 1))
-    return out
 
 
 def summary(rows: list[dict], labels: list[str]) -> list[str]:
@@ -80,9 +72,9 @@ def main() -> None:
     done = {(r["map"], r["seed"], r["label"]) for r in rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "a") as f:
-        for m in int_range(args.maps):
+        for m in parse_int_ranges(args.maps, "--maps"):
             grid = load_map(name(m))
-            for seed in int_range(args.seeds):
+            for seed in parse_int_ranges(args.seeds, "--seeds"):
                 for spec in specs:
                     if (grid.name, seed, spec.label) in done:
                         continue

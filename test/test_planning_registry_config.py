@@ -9,7 +9,7 @@ from typing import Optional
 
 import pytest
 
-from mats_ros.core.config import config_from_dict
+from mats_ros.core.config import config_from_dict, parse_int_ranges
 from mats_ros.core.maps import load_map
 from mats_ros.core.observation import Observation
 from mats_ros.eval.experiments import parse_planner
@@ -74,6 +74,19 @@ def test_config_from_dict_names_the_bad_key(values, message):
     with pytest.raises(ValueError) as err:
         config_from_dict(Example, values, "example", extra=("extra",))
     assert str(err.value) == message
+
+
+def test_ranges_of_robots_maps_and_seeds_read_in_the_order_given():
+    assert parse_int_ranges("0-3,7", "--robots") == [0, 1, 2, 3, 7]
+    assert parse_int_ranges("13-15, 2", "--maps") == [13, 14, 15, 2]
+    assert parse_int_ranges("5", "--seeds") == [5]
+
+
+@pytest.mark.parametrize("spec, message", [("3-1", "bad range '3-1'"), ("a", "bad range 'a'"), ("", "bad range ''"),
+                                           ("-2", "bad range '-2'"), ("0-2,2", "lists a number twice")])
+def test_a_bad_range_is_refused_naming_the_option_and_the_part(spec, message):
+    with pytest.raises(ValueError, match=f"--seeds: .*{message}"):
+        parse_int_ranges(spec, "--seeds")
 
 
 def test_mats_lp_options_go_through_the_same_helper():

@@ -7,6 +7,7 @@ known ones listed, strings are read as the field's declared type (``"250"``, ``"
 ``"true"``, ``"none"``), and the dataclass's own ``__post_init__`` does the range and
 cross-field checks, naming the field. :func:`read_document` reads the JSON or YAML file such
 a dict comes from (a recipe, a training config, a scenario), with errors naming the file.
+:func:`parse_int_ranges` reads the ``"0-15,20"`` lists of robots, maps and seeds the CLIs take.
 """
 
 from __future__ import annotations
@@ -116,3 +117,18 @@ def read_document(path: Union[str, Path], kind: str = "json", label: str | None 
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ValueError(f"{label}: not valid YAML: {exc}") from None
+
+
+def parse_int_ranges(spec: str, option: str) -> list[int]:
+    """``"0-3,7"`` -> ``[0, 1, 2, 3, 7]`` (non-negative integers, each at most once, in the order
+    given); ValueError naming ``option`` (e.g. ``"--robots"``) and the bad part."""
+    out: list[int] = []
+    for part in spec.split(","):
+        part = part.strip()
+        lo, _, hi = part.partition("-")
+        if not lo.isdigit() or (hi and not hi.isdigit()) or (hi and int(hi) < int(lo)):
+            raise ValueError(f"{option}: bad range {part!r} (expected e.g. 0-15,20)")
+        out.extend(range(int(lo), int(hi or lo) + 1))
+    if len(set(out)) != len(out):
+        raise ValueError(f"{option}: {spec!r} lists a number twice")
+    return out

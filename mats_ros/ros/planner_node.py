@@ -38,6 +38,7 @@ from rclpy.utilities import remove_ros_args
 from nav_msgs.msg import OccupancyGrid
 from std_msgs.msg import String
 
+from ..core.config import parse_int_ranges
 from ..core.distances import CostToGo
 from ..core.grid import GridMap
 from ..planning.protocol import planner_rng
@@ -312,17 +313,8 @@ def watch_collections(warn, slow_s: float = 0.05) -> None:
 
 
 def parse_robots(spec: str) -> list[int]:
-    """``"0-3,7"`` -> ``[0, 1, 2, 3, 7]``; ValueError naming the bad part."""
-    robots: list[int] = []
-    for part in spec.split(","):
-        part = part.strip()
-        lo, _, hi = part.partition("-")
-        if not lo.isdigit() or (hi and not hi.isdigit()) or (hi and int(hi) < int(lo)):
-            raise ValueError(f"--robots: bad range {part!r} (expected e.g. 0-15,20)")
-        robots.extend(range(int(lo), int(hi or lo) + 1))
-    if len(set(robots)) != len(robots):
-        raise ValueError(f"--robots: {spec!r} lists a robot twice")
-    return robots
+    """``"0-3,7"`` -> ``[0, 1, 2, 3, 7]``; ValueError naming ``--robots`` and the bad part."""
+    return parse_int_ranges(spec, "--robots")
 
 
 def main(args=None) -> int:
