@@ -100,7 +100,7 @@ def test_dense_quick_runs_end_to_end(tmp_path):
     assert [(e.group, e.agents, e.steps) for e in quick] == [
         ("warehouse 33x46", 96, 16), ("random 17-21", 64, 16), ("maze 17-21", 64, 16)]
     args = argparse.Namespace(family="dense", quick=True, planners="greedy,greedy@greedy-2", out=str(tmp_path), jobs=1,
-                              group=[])
+                              group=[], no_checkpoints=False)
     assert experiments_cli.run(args) == 0
     rows = ex.read_rows(tmp_path / "dense.csv")
     assert len(rows) == 6 and {r["planner"] for r in rows} == {"greedy", "greedy-2"}
@@ -120,6 +120,33 @@ def test_group_prefixes_run_part_of_a_family_and_the_rest_later_into_the_same_cs
     assert log[-1].startswith("dense: 0 episodes to run (3 already in")
     with pytest.raises(ValueError, match="no group of 'dense' starts with 'city'; groups: 'maze 17-21'"):
         ex.run_family("dense", ["greedy"], tmp_path, quick=True, progress=False, groups=["city"])
+
+
+def test_an_episode_stopped_part_way_resumes_from_its_checkpoint_into_the_same_row(tmp_path):
+    from mats_ros.core.maps import load_map
+    from mats_ros.eval.runner import run_episode
+
+    episode = ex.Episode("dense", "warehouse 33x46", "warehouse", 16, 2, "mats-lp@small:expansions=20", 12)
+    path = ex.checkpoint_path(tmp_path, episode)
+    assert path.parent == tmp_path and path.name.startswith("warehouse-x16-s2-small-") and path.suffix == ".ckpt"
+    other = ex.Episode("dense", "warehouse 33x46", "warehouse", 16, 2, "mats-lp@small:expansions=21", 12)
+    assert ex.checkpoint_path(tmp_path, other) != path  # same label, other options: another file
+
+    class Stop(Exception):
+        pass
+
+    def stop(t, steps, world):
+        if t == 5:
+            raise Stop
+
+    with pytest.raises(Stop):  # what a killed worker leaves behind
+        run_episode(load_map("warehouse"), 16, 2, "mats-lp", 12, {"expansions": 20}, checkpoint=path,
+                    checkpoint_every_s=0, progress=stop)
+    resumed = ex.run_one(episode, tmp_path)
+    whole = ex.run_one(episode)
+    assert not path.exists()
+    keep = ("planner", "throughput", "goals_reached")
+    assert {k: resumed[k] for k in keep} == {k: whole[k] for k in keep}
 
 
 def test_heldout_family_is_ten_random_maps_disjoint_from_the_dense_and_tuning_maps():

@@ -34,13 +34,16 @@ A planner spec is a registered name, optionally with options and a label:
 ``mats-lp:expansions=125;c_puct=3`` (several options: ``;``).
 Results go to ``<out>/<family>.csv`` (one row per episode; an existing file is resumed: episodes
 already in it are not run again) and ``<out>/<family>.png`` (throughput vs robots, mean and 95 %
-confidence interval over maps and instances, one panel per map group).
+confidence interval over maps and instances, one panel per map group). An episode still running
+saves its state every 5 minutes to ``<out>/checkpoints/`` and the same command resumes it there
+(:mod:`.checkpoint`; ``--no-checkpoints`` turns this off).
 """
 
 from __future__ import annotations
 
 import csv
 import math
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -200,14 +203,27 @@ FAMILIES = {
 }
 
 
-def run_one(episode: Episode) -> dict[str, Any]:
-    """Run one episode and return its CSV row (a plain dict; picklable, for worker processes)."""
+def checkpoint_path(checkpoints: Path, episode: Episode) -> Path:
+    """Where ``episode`` keeps its checkpoint under ``checkpoints``: a readable name plus a digest
+    of the episode with its full planner spec (specs hold characters a file name should not)."""
+    import hashlib
+
+    label = parse_planner(episode.planner).label
+    key = repr((episode.family, episode.map, episode.agents, episode.seed, episode.planner, episode.steps))
+    readable = re.sub(r"[^A-Za-z0-9._-]+", "_", f"{episode.map}-x{episode.agents}-s{episode.seed}-{label}")[:80]
+    return checkpoints / f"{readable}-{hashlib.sha256(key.encode()).hexdigest()[:8]}.ckpt"
+
+
+def run_one(episode: Episode, checkpoints: Path | None = None) -> dict[str, Any]:
+    """Run (or resume, from its file under ``checkpoints``) one episode and return its CSV row (a
+    plain dict; picklable, for worker processes)."""
     from ..core.maps import load_map
     from .runner import run_episode
 
     spec = parse_planner(episode.planner)
     grid = load_map(episode.map)
-    res = run_episode(grid, episode.agents, episode.seed, spec.name, episode.steps, spec.options)
+    res = run_episode(grid, episode.agents, episode.seed, spec.name, episode.steps, spec.options,
+                      checkpoint=None if checkpoints is None else checkpoint_path(checkpoints, episode))
     return {
         "family": episode.family, "group": episode.group, "map": episode.map, "agents": episode.agents,
         "seed": episode.seed, "planner": spec.label, "steps": episode.steps,
@@ -234,8 +250,13 @@ def read_rows(path: Path) -> list[dict]:
 
 def run_family(family: str, planners: Sequence[str], out_dir: Path, quick: bool = False, jobs: int = 1,
                log: Callable[[str], None] | None = None, progress: bool = True,
-               groups: Sequence[str] = ()) -> Path:
+               groups: Sequence[str] = (), checkpoints: bool = True) -> Path:
     """Run (or resume) a family; write ``<family>.csv``; return its path.
+
+    ``checkpoints``: every episode saves its state every 5 minutes to
+    ``<out>/checkpoints/<episode>.ckpt`` (:mod:`.checkpoint`) and, run again, resumes from it, so
+    an episode longer than a working session finishes over several; its file is removed when its
+    row is written.
 
     ``log`` gets one line per episode (default: printed above the progress bar on stderr);
     ``progress`` shows a bar with episodes done, rate and ETA (when stderr is a terminal);
@@ -271,7 +292,7 @@ def run_family(family: str, planners: Sequence[str], out_dir: Path, quick: bool 
         writer = csv.DictWriter(f, fieldnames=CSV_FIELDS)
         if new_file:
             writer.writeheader()
-        for k, row in enumerate(_execute(todo, jobs), start=1):
+        for k, row in enumerate(_execute(todo, jobs, out_dir / "checkpoints" if checkpoints else None), start=1):
             writer.writerow(row)
             f.flush()
             elapsed = time.perf_counter() - t0
@@ -286,15 +307,15 @@ def run_family(family: str, planners: Sequence[str], out_dir: Path, quick: bool 
     return csv_path
 
 
-def _execute(todo: Sequence[Episode], jobs: int) -> Iterable[dict]:
+def _execute(todo: Sequence[Episode], jobs: int, checkpoints: Path | None) -> Iterable[dict]:
     if jobs <= 1:
         for e in todo:
-            yield run_one(e)
+            yield run_one(e, checkpoints)
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(run_one, e) for e in todo]
+        futures = [pool.submit(run_one, e, checkpoints) for e in todo]
         for fut in as_completed(futures):
             yield fut.result()
 

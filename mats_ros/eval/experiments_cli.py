@@ -27,6 +27,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="run only the episodes whose group (a table row: 'warehouse 33x46', 'maze 17-21', "
                         "...) starts with PREFIX; repeatable. Another process may run the other groups "
                         "into the same --out (rows are appended whole)")
+    p.add_argument("--no-checkpoints", action="store_true",
+                   help="do not save episodes part-way (default: every 5 minutes to OUT/checkpoints/, resumed "
+                        "when the same command runs again, removed when the episode's row is written)")
 
 
 def split_planners(text: str) -> list[str]:
@@ -47,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
         planners = list(family_planners(args.family))
     out = Path(args.out)
     try:
-        csv_path = run_family(args.family, planners, out, args.quick, args.jobs, groups=args.group)
+        csv_path = run_family(args.family, planners, out, args.quick, args.jobs, groups=args.group,
+                              checkpoints=not args.no_checkpoints)
         rows = [r for r in read_rows(csv_path) if r["family"] == args.family]
     except ValueError as exc:
         print(f"mats-ros experiment: {exc}", file=sys.stderr)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Optional
 
 import numpy as np
@@ -14,6 +15,7 @@ from ..core.observation import DEFAULT_OBS_RADIUS
 from ..core.world import LifelongWorld
 from ..planning.protocol import act_all, planner_rng  # noqa: F401  (planner_rng: re-exported for old imports)
 from ..planning.registry import make_planner
+from .checkpoint import episode_header, load_checkpoint, save_checkpoint
 
 
 def check_obs_radius(name: str, planners, obs_radius: int) -> None:
@@ -56,21 +58,35 @@ class EpisodeResult:
 def run_episode(grid: GridMap, agents: int, seed: int, planner: str, steps: int = 512,
                 planner_config: dict[str, Any] | None = None, obs_radius: int = DEFAULT_OBS_RADIUS,
                 record: bool = False, progress: Callable[[int, int, LifelongWorld], None] | None = None,
-                on_decide: Callable[[LifelongWorld, list, list], None] | None = None) -> EpisodeResult:
+                on_decide: Callable[[LifelongWorld, list, list], None] | None = None,
+                checkpoint: Optional[Path] = None, checkpoint_every_s: float = 300.0) -> EpisodeResult:
     """Run one lifelong episode of ``steps`` steps.
 
     ``ms_per_decision`` is CPU time (``time.process_time``) spent in the planners, per robot per
     step, in milliseconds. ``on_decide(world, observations, actions)`` (if given) sees every
     step's observations and the planners' actions before the world applies them (recording).
+
+    ``checkpoint``: a file (:mod:`.checkpoint`) the episode's state is saved to after a step once
+    ``checkpoint_every_s`` seconds of wall time have passed since the last save (0: after every
+    step); when it exists at the start the episode resumes from it (refused, naming the fields,
+    when it belongs to another episode or other behaviour code); it is deleted when the episode
+    ends. A resumed episode decides exactly as an uninterrupted one; its ``ms_per_decision`` and
+    ``wall_s`` add up every part's.
     """
     ctg = CostToGo(grid)
-    world = LifelongWorld.for_map(grid, agents, seed, steps, obs_radius, ctg)
-    planners = [make_planner(planner, grid, i, planner_config, planner_rng(seed, i), cost_to_go=ctg)
-                for i in range(agents)]
+    header = episode_header(grid, agents, seed, planner, steps, planner_config, obs_radius) if checkpoint else None
+    if checkpoint is not None and Path(checkpoint).exists():
+        world, planners, cpu, wall_before, trajectory = load_checkpoint(checkpoint, header, grid, ctg)
+    else:
+        world = LifelongWorld.for_map(grid, agents, seed, steps, obs_radius, ctg)
+        planners = [make_planner(planner, grid, i, planner_config, planner_rng(seed, i), cost_to_go=ctg)
+                    for i in range(agents)]
+        trajectory = [world.positions.copy()] if record else None
+        cpu, wall_before = 0.0, 0.0
     check_obs_radius(planner, planners, obs_radius)
-    trajectory = [world.positions.copy()] if record else None
-    cpu = 0.0
-    wall0 = time.perf_counter()
+    if record and trajectory is None:
+        raise ValueError(f"{checkpoint}: the checkpointed run did not record positions; delete it to start over")
+    wall0 = last_save = time.perf_counter()
     while not world.done:
         observations = world.observe()
         c0 = time.process_time()
@@ -81,9 +97,16 @@ def run_episode(grid: GridMap, agents: int, seed: int, planner: str, steps: int 
         world.step(np.asarray(actions, dtype=np.int64))
         if record:
             trajectory.append(world.positions.copy())
+        now = time.perf_counter()
+        if checkpoint is not None and not world.done and now - last_save >= checkpoint_every_s:
+            state = (world, planners, cpu, wall_before + now - wall0, trajectory)
+            save_checkpoint(checkpoint, header, state, grid, ctg)
+            last_save = time.perf_counter()
         if progress is not None:
             progress(world.t, steps, world)
-    wall = time.perf_counter() - wall0
+    wall = wall_before + time.perf_counter() - wall0
+    if checkpoint is not None:
+        Path(checkpoint).unlink(missing_ok=True)
     broken = [p.cycles_broken for p in planners if hasattr(p, "cycles_broken")]
     escapes = [p.escape.escapes for p in planners if getattr(p, "escape", None) is not None]
     return EpisodeResult(grid.name, agents, seed, steps, planner, world.throughput, world.total_reached,

@@ -156,6 +156,7 @@ class Evaluator:
             raise ValueError(f"chunk must be a non-negative integer, got {chunk!r}")
         self.runtime = runtime
         self.chunk = (8 if runtime == "numpy" else 0) if chunk is None else chunk
+        self.threads = threads
         if runtime == "onnx":
             self.path = resolve_weights(weights, ".onnx")
             self._init_onnx(threads)
@@ -223,6 +224,24 @@ class Evaluator:
         return _softmax(np.array(logits, dtype=np.float32)), np.asarray(values, dtype=np.float32)
 
     __call__ = evaluate
+
+    def rebuild_args(self) -> tuple:
+        """What :meth:`rebuild` needs to load this evaluator again (a shipped file by its name, so
+        that another checkout resolves it to its own copy; any other file by its absolute path)."""
+        shipped = Path(str(resources.files("mats_ros.policy").joinpath("weights")))
+        path = Path(self.path).resolve()
+        where = ("shipped", path.name) if path.parent == shipped.resolve() else ("file", str(path))
+        return where + (self.runtime, self.threads, self.chunk)
+
+    @classmethod
+    def rebuild(cls, where: str, name: str, runtime: str, threads: int, chunk: int) -> "Evaluator":
+        """An evaluator of the same weights file, runtime, threads and chunk as the one whose
+        :meth:`rebuild_args` these are."""
+        if where not in ("shipped", "file") or not isinstance(name, str):
+            raise ValueError(f"rebuild: bad weights reference {(where, name)!r}")
+        path = Path(str(resources.files("mats_ros.policy").joinpath("weights"))) / Path(name).name \
+            if where == "shipped" else Path(name)
+        return cls(path, runtime, threads, chunk)
 
 
 def _auto_runtime(weights) -> str:
