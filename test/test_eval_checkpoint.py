@@ -5,10 +5,12 @@ is refused by name."""
 from __future__ import annotations
 
 import io
+import json
 import os
 import pickle
 import subprocess
 import sys
+import zlib
 
 import numpy as np
 import pytest
@@ -29,12 +31,18 @@ def stop_at(t_stop: int):
     return progress
 
 
-def run_in_two_parts(tmp_path, grid, agents, seed, planner, steps, config, t_stop):
+def stopped_run(tmp_path, grid, agents, seed, planner, steps, config, t_stop, record=False):
+    """The checkpoint a run leaves when it is stopped after step ``t_stop`` (saving every step)."""
     path = tmp_path / "episode.ckpt"
     with pytest.raises(Stop):
-        run_episode(grid, agents, seed, planner, steps, config, record=True, progress=stop_at(t_stop),
+        run_episode(grid, agents, seed, planner, steps, config, record=record, progress=stop_at(t_stop),
                     checkpoint=path, checkpoint_every_s=0)
     assert path.exists()
+    return path
+
+
+def run_in_two_parts(tmp_path, grid, agents, seed, planner, steps, config, t_stop):
+    path = stopped_run(tmp_path, grid, agents, seed, planner, steps, config, t_stop, record=True)
     resumed = run_episode(grid, agents, seed, planner, steps, config, record=True, checkpoint=path)
     assert not path.exists(), "a finished episode removes its checkpoint"
     return resumed
@@ -58,10 +66,7 @@ def test_a_resumed_episode_ends_as_the_uninterrupted_one(tmp_path, planner, conf
 
 def test_a_checkpoint_resumes_in_another_process(tmp_path):
     grid = load_map("random-20-20-0")
-    path = tmp_path / "episode.ckpt"
-    with pytest.raises(Stop):
-        run_episode(grid, 12, 1, "mats-lp", 10, {"expansions": 20}, checkpoint=path, checkpoint_every_s=0,
-                    progress=stop_at(4))
+    path = stopped_run(tmp_path, grid, 12, 1, "mats-lp", 10, {"expansions": 20}, t_stop=4)
     code = ("import sys, json; from pathlib import Path; from mats_ros.core.maps import load_map; "
             "from mats_ros.eval.runner import run_episode; "
             "r = run_episode(load_map('random-20-20-0'), 12, 1, 'mats-lp', 10, {'expansions': 20}, "
@@ -73,13 +78,10 @@ def test_a_checkpoint_resumes_in_another_process(tmp_path):
 
 def test_the_evaluator_and_the_map_are_saved_by_name_not_copied(tmp_path):
     grid = load_map("warehouse")
-    path = tmp_path / "episode.ckpt"
-    with pytest.raises(Stop):
-        run_episode(grid, 8, 0, "mats-lp", 6, {"expansions": 10}, checkpoint=path, checkpoint_every_s=0,
-                    progress=stop_at(2))
+    path = stopped_run(tmp_path, grid, 8, 0, "mats-lp", 6, {"expansions": 10}, t_stop=2)
     header, body = ckpt.read_header(path)
     assert header["map"] == "warehouse" and header["agents"] == 8 and header["code"] == ckpt.code_digest()
-    raw = __import__("zlib").decompress(body)
+    raw = zlib.decompress(body)
     assert b"InferenceSession" not in raw and b"Evaluator" not in raw and b"GridMap" not in raw
     assert b"costtracer.onnx" in raw  # the evaluator by its shipped file's name
 
@@ -89,10 +91,7 @@ def test_the_evaluator_and_the_map_are_saved_by_name_not_copied(tmp_path):
 ])
 def test_a_checkpoint_of_another_episode_is_refused_naming_the_field(tmp_path, change, field):
     grid = load_map("warehouse")
-    path = tmp_path / "episode.ckpt"
-    with pytest.raises(Stop):
-        run_episode(grid, 8, 0, "mats-lp", 6, {"expansions": 10}, checkpoint=path, checkpoint_every_s=0,
-                    progress=stop_at(2))
+    path = stopped_run(tmp_path, grid, 8, 0, "mats-lp", 6, {"expansions": 10}, t_stop=2)
     args = {"agents": 8, "seed": 0, "planner_config": {"expansions": 10}, **change}
     with pytest.raises(ValueError, match=f"checkpoint of another episode or code .*{field}: checkpoint"):
         run_episode(grid, args["agents"], args["seed"], "mats-lp", 6, args["planner_config"], checkpoint=path)
@@ -101,9 +100,7 @@ def test_a_checkpoint_of_another_episode_is_refused_naming_the_field(tmp_path, c
 
 def test_a_checkpoint_of_other_behaviour_code_is_refused(tmp_path, monkeypatch):
     grid = load_map("warehouse")
-    path = tmp_path / "episode.ckpt"
-    with pytest.raises(Stop):
-        run_episode(grid, 8, 0, "greedy", 6, None, checkpoint=path, checkpoint_every_s=0, progress=stop_at(2))
+    path = stopped_run(tmp_path, grid, 8, 0, "greedy", 6, None, t_stop=2)
     monkeypatch.setattr(ckpt, "code_digest", lambda: "0123456789abcdef")
     with pytest.raises(ValueError, match="code: checkpoint '[0-9a-f]{16}', this run '0123456789abcdef'"):
         run_episode(grid, 8, 0, "greedy", 6, None, checkpoint=path)
@@ -116,7 +113,7 @@ def test_a_damaged_or_foreign_file_is_refused_by_name(tmp_path):
     with pytest.raises(ValueError, match="not a mats_ros episode checkpoint"):
         run_episode(grid, 8, 0, "greedy", 6, None, checkpoint=path)
     header = ckpt.episode_header(grid, 8, 0, "greedy", 6, None, 5)
-    head = __import__("json").dumps(header, sort_keys=True).encode()
+    head = json.dumps(header, sort_keys=True).encode()
     path.write_bytes(ckpt.MAGIC + len(head).to_bytes(4, "big") + head + b"\x00garbage")
     with pytest.raises(ValueError, match="damaged checkpoint"):
         run_episode(grid, 8, 0, "greedy", 6, None, checkpoint=path)
