@@ -149,6 +149,40 @@ def test_an_episode_stopped_part_way_resumes_from_its_checkpoint_into_the_same_r
     assert {k: resumed[k] for k in keep} == {k: whole[k] for k in keep}
 
 
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_stop_signal_saves_the_running_episodes_and_the_same_call_finishes_them_into_the_same_rows(tmp_path, jobs):
+    import os
+    import signal
+    import threading
+
+    planners, groups = ["mats-lp@small:expansions=20"], ["warehouse", "random"][:jobs]  # about 5-10 s each
+    before = signal.getsignal(signal.SIGTERM)
+    timer = threading.Timer(3.0, os.kill, (os.getpid(), signal.SIGTERM))  # part-way through the episodes
+
+    def start_timer(line):
+        if line.startswith("dense:"):  # logged just before the episodes start
+            timer.start()
+
+    with pytest.raises(ex.ExperimentStopped) as stopped:
+        ex.run_family("dense", planners, tmp_path / "run", quick=True, jobs=jobs, log=start_timer, progress=False,
+                      groups=groups)
+    assert signal.getsignal(signal.SIGTERM) is before  # the handlers are put back
+    assert stopped.value.signum == signal.SIGTERM and stopped.value.written == 0
+    assert stopped.value.saved and all(p.exists() and p.parent == tmp_path / "run" / "checkpoints"
+                                       for p in stopped.value.saved)
+    assert ex.read_rows(tmp_path / "run" / "dense.csv") == []
+
+    ex.run_family("dense", planners, tmp_path / "run", quick=True, jobs=jobs, log=lambda s: None, progress=False,
+                  groups=groups)
+    ex.run_family("dense", planners, tmp_path / "whole", quick=True, jobs=jobs, log=lambda s: None, progress=False,
+                  groups=groups, checkpoints=False)
+    keep = ("map", "agents", "planner", "throughput", "goals_reached")
+    rows = {d: sorted(tuple(r[k] for k in keep) for r in ex.read_rows(tmp_path / d / "dense.csv"))
+            for d in ("run", "whole")}
+    assert len(rows["run"]) == jobs and rows["run"] == rows["whole"]
+    assert not any((tmp_path / "run" / "checkpoints").iterdir())
+
+
 def test_heldout_family_is_ten_random_maps_disjoint_from_the_dense_and_tuning_maps():
     from mats_ros.core.maps import benchmark_random_name
 

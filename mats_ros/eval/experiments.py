@@ -36,15 +36,19 @@ Results go to ``<out>/<family>.csv`` (one row per episode; an existing file is r
 already in it are not run again) and ``<out>/<family>.png`` (throughput vs robots, mean and 95 %
 confidence interval over maps and instances, one panel per map group). An episode still running
 saves its state every 5 minutes to ``<out>/checkpoints/`` and the same command resumes it there
-(:mod:`.checkpoint`; ``--no-checkpoints`` turns this off).
+(:mod:`.checkpoint`; ``--no-checkpoints`` turns this off). SIGINT (Ctrl-C) or SIGTERM stops the
+run after the running episodes' current step, saving them first (a second signal stops at once).
 """
 
 from __future__ import annotations
 
 import csv
 import math
+import os
 import re
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -214,16 +218,74 @@ def checkpoint_path(checkpoints: Path, episode: Episode) -> Path:
     return checkpoints / f"{readable}-{hashlib.sha256(key.encode()).hexdigest()[:8]}.ckpt"
 
 
+# ----------------------------------------------------------------------------- stopping on a signal
+
+_stop_event = None  # while run_family runs: an Event its worker processes share
+_stop_signals: list[int] = []  # the signals this process has received since
+
+
+class ExperimentStopped(Exception):
+    """``run_family`` stopped on a signal (``signum``): the rows of the finished episodes are
+    written and the running ones saved to ``saved`` (checkpoint files); the same call resumes."""
+
+    def __init__(self, signum: int, written: int, saved: Sequence[Path]):
+        names = ", ".join(p.name for p in saved) or "none"
+        super().__init__(f"stopped by signal {signum}: {written} episode(s) written, {len(saved)} saved part-way "
+                         f"({names}); the same command resumes them")
+        self.signum, self.written, self.saved = signum, written, list(saved)
+
+
+def _stop_requested() -> bool:
+    return _stop_event is not None and _stop_event.is_set()
+
+
+def _on_stop_signal(signum, frame) -> None:
+    _stop_signals.append(signum)
+    if len(_stop_signals) > 1:
+        raise KeyboardInterrupt  # asked twice: stop now, losing what the last checkpoint does not hold
+    _stop_event.set()
+
+
+def _install_stop(event, announce: bool = False) -> dict:
+    """Make SIGINT and SIGTERM set ``event``: the episodes of this process (and of every process
+    sharing ``event``) save and stop after their current step. Returns the handlers replaced (none
+    outside the main thread, where Python cannot take signals)."""
+    global _stop_event
+    _stop_event = event
+    _stop_signals.clear()
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    handler = _on_stop_signal
+    if announce:
+        def handler(signum, frame):
+            if not _stop_signals:  # os.write: a print here could re-enter a print the signal interrupted
+                os.write(2, b"stopping after the current step of each running episode (saving it); "
+                            b"signal again to stop at once\n")
+            _on_stop_signal(signum, frame)
+    return {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+
+
+def _uninstall_stop(previous: dict) -> None:
+    global _stop_event
+    for s, h in previous.items():
+        signal.signal(s, h)
+    _stop_event = None
+
+
 def run_one(episode: Episode, checkpoints: Path | None = None) -> dict[str, Any]:
     """Run (or resume, from its file under ``checkpoints``) one episode and return its CSV row (a
-    plain dict; picklable, for worker processes)."""
+    plain dict; picklable, for worker processes). Inside ``run_family``, a stop signal makes it
+    save and raise :class:`~.runner.EpisodeStopped` (at once when the episode has not started)."""
     from ..core.maps import load_map
-    from .runner import run_episode
+    from .runner import EpisodeStopped, run_episode
 
+    if _stop_requested():
+        raise EpisodeStopped(0, None)
     spec = parse_planner(episode.planner)
     grid = load_map(episode.map)
     res = run_episode(grid, episode.agents, episode.seed, spec.name, episode.steps, spec.options,
-                      checkpoint=None if checkpoints is None else checkpoint_path(checkpoints, episode))
+                      checkpoint=None if checkpoints is None else checkpoint_path(checkpoints, episode),
+                      stop=_stop_requested)
     return {
         "family": episode.family, "group": episode.group, "map": episode.map, "agents": episode.agents,
         "seed": episode.seed, "planner": spec.label, "steps": episode.steps,
@@ -262,8 +324,11 @@ def run_family(family: str, planners: Sequence[str], out_dir: Path, quick: bool 
     ``progress`` shows a bar with episodes done, rate and ETA (when stderr is a terminal);
     ``groups``: run only the episodes whose ``group`` starts with one of these prefixes (all when
     empty); a prefix that matches no group of the family is refused (``ValueError``).
+    SIGINT / SIGTERM: the running episodes save and stop after their current step, then
+    :class:`ExperimentStopped` is raised (rows finished before it are written).
     """
     from ..core.progress import Progress
+    from .runner import EpisodeStopped
 
     for p in planners:
         parse_planner(p)
@@ -288,36 +353,73 @@ def run_family(family: str, planners: Sequence[str], out_dir: Path, quick: bool 
     log(f"{family}: {len(todo)} episodes to run ({len(done)} already in {csv_path})")
     new_file = not csv_path.exists()
     t0 = time.perf_counter()
-    with open(csv_path, "a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=CSV_FIELDS)
-        if new_file:
-            writer.writeheader()
-        for k, row in enumerate(_execute(todo, jobs, out_dir / "checkpoints" if checkpoints else None), start=1):
-            writer.writerow(row)
-            f.flush()
-            elapsed = time.perf_counter() - t0
-            eta = elapsed / k * (len(todo) - k)
-            log(f"[{len(done) + k}/{total}] {row['map']} x{row['agents']} seed {row['seed']} {row['planner']}: "
-                f"throughput {row['throughput']:.3f}, {row['ms_per_decision']:.1f} ms/decision "
-                f"(elapsed {elapsed:.0f}s, eta {eta:.0f}s)")
-            if bar is not None:
-                bar.step()
+    stopped: list[EpisodeStopped] = []
+    event = _stop_context(jobs).Event()
+    previous = _install_stop(event, announce=True)
+    try:
+        with open(csv_path, "a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+            if new_file:
+                writer.writeheader()
+            k = 0
+            for row in _execute(todo, jobs, out_dir / "checkpoints" if checkpoints else None, event):
+                if isinstance(row, EpisodeStopped):
+                    stopped.append(row)
+                    continue
+                k += 1
+                writer.writerow(row)
+                f.flush()
+                elapsed = time.perf_counter() - t0
+                eta = elapsed / k * (len(todo) - k)
+                log(f"[{len(done) + k}/{total}] {row['map']} x{row['agents']} seed {row['seed']} {row['planner']}: "
+                    f"throughput {row['throughput']:.3f}, {row['ms_per_decision']:.1f} ms/decision "
+                    f"(elapsed {elapsed:.0f}s, eta {eta:.0f}s)")
+                if bar is not None:
+                    bar.step()
+    finally:
+        _uninstall_stop(previous)
     if bar is not None:
         bar.close()
+    if event.is_set():
+        raise ExperimentStopped(_stop_signals[0] if _stop_signals else signal.SIGTERM, k,
+                                [s.checkpoint for s in stopped if s.checkpoint is not None])
     return csv_path
 
 
-def _execute(todo: Sequence[Episode], jobs: int, checkpoints: Path | None) -> Iterable[dict]:
+def _stop_context(jobs: int):
+    """Where the stop Event lives: shared with worker processes when there are any."""
+    if jobs <= 1:
+        return threading
+    import multiprocessing
+
+    return multiprocessing.get_context()
+
+
+def _execute(todo: Sequence[Episode], jobs: int, checkpoints: Path | None, event) -> Iterable:
+    """Each episode's row (dict), or its :class:`~.runner.EpisodeStopped` once ``event`` is set."""
+    from .runner import EpisodeStopped
+
     if jobs <= 1:
         for e in todo:
-            yield run_one(e, checkpoints)
+            try:
+                yield run_one(e, checkpoints)
+            except EpisodeStopped as stop:
+                yield stop
+                return
         return
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
 
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, initializer=_install_stop, initargs=(event,)) as pool:
         futures = [pool.submit(run_one, e, checkpoints) for e in todo]
         for fut in as_completed(futures):
-            yield fut.result()
+            try:
+                yield fut.result()
+            except EpisodeStopped as stop:
+                for other in futures:
+                    other.cancel()
+                yield stop
+            except CancelledError:
+                pass
 
 
 # ----------------------------------------------------------------------------- statistics and plot

@@ -38,8 +38,8 @@ def split_planners(text: str) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .experiments import (family_planners, format_table, plot, plot_throughput_vs_robots, read_rows, run_family,
-                              summarize)
+    from .experiments import (ExperimentStopped, family_planners, format_table, plot, plot_throughput_vs_robots,
+                              read_rows, run_family, summarize)
 
     if args.jobs < 1:
         print("mats-ros experiment: --jobs must be >= 1", file=sys.stderr)
@@ -56,6 +56,9 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"mats-ros experiment: {exc}", file=sys.stderr)
         return 2
+    except ExperimentStopped as exc:
+        print(f"mats-ros experiment: {exc}", file=sys.stderr)
+        return 128 + exc.signum
     png = plot(rows, out / f"{args.family}.png", f"{args.family}{' (quick)' if args.quick else ''}")
     by_robots = plot_throughput_vs_robots(rows, out / f"{args.family}_throughput_vs_robots.png",
                                           f"{args.family}: throughput vs robots{' (quick)' if args.quick else ''}")

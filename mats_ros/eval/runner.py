@@ -18,6 +18,20 @@ from ..planning.registry import make_planner
 from .checkpoint import episode_header, load_checkpoint, save_checkpoint
 
 
+class EpisodeStopped(Exception):
+    """``run_episode`` was asked to stop (its ``stop()`` turned true) after step ``step``; its state
+    is in ``checkpoint`` when the run had one (``None``: nothing kept)."""
+
+    def __init__(self, step: int, checkpoint: Optional[Path]):
+        kept = f"saved to {checkpoint}" if checkpoint is not None else "not saved"
+        super().__init__(f"stopped after step {step}, {kept}")
+        self.step = step
+        self.checkpoint = checkpoint
+
+    def __reduce__(self):  # raised in worker processes: rebuilt from its fields, not its message
+        return EpisodeStopped, (self.step, self.checkpoint)
+
+
 def check_obs_radius(name: str, planners, obs_radius: int) -> None:
     """Refuse, at start, planners that read another observation radius than the run's (a
     planner with an ``obs_radius`` attribute: the network planners, whose weights fix it)."""
@@ -59,7 +73,8 @@ def run_episode(grid: GridMap, agents: int, seed: int, planner: str, steps: int 
                 planner_config: dict[str, Any] | None = None, obs_radius: int = DEFAULT_OBS_RADIUS,
                 record: bool = False, progress: Callable[[int, int, LifelongWorld], None] | None = None,
                 on_decide: Callable[[LifelongWorld, list, list], None] | None = None,
-                checkpoint: Optional[Path] = None, checkpoint_every_s: float = 300.0) -> EpisodeResult:
+                checkpoint: Optional[Path] = None, checkpoint_every_s: float = 300.0,
+                stop: Callable[[], bool] | None = None) -> EpisodeResult:
     """Run one lifelong episode of ``steps`` steps.
 
     ``ms_per_decision`` is CPU time (``time.process_time``) spent in the planners, per robot per
@@ -72,6 +87,9 @@ def run_episode(grid: GridMap, agents: int, seed: int, planner: str, steps: int 
     when it belongs to another episode or other behaviour code); it is deleted when the episode
     ends. A resumed episode decides exactly as an uninterrupted one; its ``ms_per_decision`` and
     ``wall_s`` add up every part's.
+
+    ``stop()`` (if given) is asked after every step; when it is true the run saves its checkpoint
+    right away (when it has one) and raises :class:`EpisodeStopped`: a stop loses no step done.
     """
     ctg = CostToGo(grid)
     header = episode_header(grid, agents, seed, planner, steps, planner_config, obs_radius) if checkpoint else None
@@ -98,10 +116,13 @@ def run_episode(grid: GridMap, agents: int, seed: int, planner: str, steps: int 
         if record:
             trajectory.append(world.positions.copy())
         now = time.perf_counter()
-        if checkpoint is not None and not world.done and now - last_save >= checkpoint_every_s:
+        stopping = stop is not None and not world.done and stop()
+        if checkpoint is not None and not world.done and (stopping or now - last_save >= checkpoint_every_s):
             state = (world, planners, cpu, wall_before + now - wall0, trajectory)
             save_checkpoint(checkpoint, header, state, grid, ctg)
             last_save = time.perf_counter()
+        if stopping:
+            raise EpisodeStopped(world.t, checkpoint)
         if progress is not None:
             progress(world.t, steps, world)
     wall = wall_before + time.perf_counter() - wall0
