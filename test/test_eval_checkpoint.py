@@ -137,3 +137,37 @@ def test_the_unpickler_admits_no_function_outside_an_episodes_state(tmp_path):
     with pytest.raises(pickle.UnpicklingError, match="mats_ros.core.maps.load_map"):
         ckpt._Unpickler(io.BytesIO(buf.getvalue()), grid, None).load()
     assert not (tmp_path / "pwned.txt").exists() and not os.path.exists("pwned.txt")
+
+
+def test_the_status_of_a_checkpoint_is_its_episode_and_how_far_it_got(tmp_path, monkeypatch, capsys):
+    from mats_ros.eval.experiments_cli import show_status
+
+    grid = load_map("warehouse")
+    seen = {}
+
+    def stop_after_4(t, steps, world):
+        if t == 4:
+            seen.update(goals=world.total_reached)
+            raise Stop
+
+    path = tmp_path / "checkpoints" / "episode.ckpt"
+    with pytest.raises(Stop):
+        run_episode(grid, 12, 1, "cost-tracer", 9, None, progress=stop_after_4, checkpoint=path, checkpoint_every_s=0)
+    status = ckpt.checkpoint_status(path)
+    assert {k: status[k] for k in ("map", "agents", "seed", "planner", "steps", "resumes", "step", "goals")} == {
+        "map": "warehouse", "agents": 12, "seed": 1, "planner": "cost-tracer", "steps": 9, "resumes": True,
+        "step": 4, "goals": seen["goals"]}
+    assert status["cpu_s"] > 0.0
+    assert show_status(tmp_path / "checkpoints") == 0
+    assert f"episode.ckpt: warehouse x12 seed 1 cost-tracer: step 4/9, {seen['goals']} goals" in capsys.readouterr().out
+
+    monkeypatch.setattr(ckpt, "code_digest", lambda: "0123456789abcdef")
+    status = ckpt.checkpoint_status(path)
+    assert not status["resumes"] and "step" not in status and "this checkout 0123456789abcdef" in status["reason"]
+    (tmp_path / "checkpoints" / "junk.ckpt").write_bytes(b"not a checkpoint")
+    assert show_status(tmp_path / "checkpoints") == 2
+    captured = capsys.readouterr()
+    assert "episode.ckpt: warehouse x12 seed 1 cost-tracer: will be refused, made by other behaviour code" in captured.out
+    assert "junk.ckpt: not a mats_ros episode checkpoint" in captured.err
+    assert show_status(tmp_path / "nothing") == 0
+    assert "no episode saved part-way" in capsys.readouterr().out

@@ -215,3 +215,39 @@ def load_checkpoint(path: Path, header: dict[str, Any], grid: GridMap, cost_to_g
     except zlib.error as e:
         raise ValueError(f"{path}: damaged checkpoint ({e}); delete it to start over") from None
     return _Unpickler(io.BytesIO(raw), grid, cost_to_go).load()
+
+
+def checkpoint_status(path: Path) -> dict[str, Any]:
+    """What the checkpoint ``path`` holds, without running it: its episode (``map``, ``agents``,
+    ``seed``, ``planner``, ``planner_config``, ``steps``), ``resumes`` (this checkout would take it
+    up) and, when it does, ``step`` (steps done), ``goals`` (goals reached so far), ``cpu_s`` (CPU
+    seconds in the planners so far) and ``wall_s``; otherwise ``reason``. ValueError naming the
+    file when it is not a checkpoint."""
+    from ..core.maps import load_map
+
+    header, _ = read_header(path)
+    out: dict[str, Any] = {k: header.get(k) for k in ("map", "agents", "seed", "planner", "planner_config", "steps")}
+    if header.get("code") != code_digest():
+        return {**out, "resumes": False, "reason": f"made by other behaviour code (digest {header.get('code')}, "
+                                                   f"this checkout {code_digest()})"}
+    try:
+        grid = load_map(str(header.get("map")))
+    except (ValueError, OSError) as e:
+        return {**out, "resumes": False, "reason": f"its map does not load here ({e})"}
+    if map_digest(grid) != header.get("map_digest"):
+        return {**out, "resumes": False, "reason": f"map {grid.name!r} here differs from the checkpoint's"}
+    world, _planners, cpu, wall, _trajectory = load_checkpoint(path, header, grid, CostToGo(grid))
+    return {**out, "resumes": True, "step": int(world.t), "goals": int(world.total_reached),
+            "cpu_s": float(cpu), "wall_s": float(wall)}
+
+
+def describe_status(status: dict[str, Any]) -> str:
+    """One line for a person: ``checkpoint_status``'s fields."""
+    options = ";".join(f"{k}={v}" for k, v in (status.get("planner_config") or {}).items())
+    what = (f"{status['map']} x{status['agents']} seed {status['seed']} {status['planner']}"
+            + (f":{options}" if options else ""))
+    if not status["resumes"]:
+        return f"{what}: will be refused, {status['reason']}; delete it to start over"
+    rate = status["goals"] / status["step"] if status["step"] else 0.0
+    return (f"{what}: step {status['step']}/{status['steps']}, {status['goals']} goals (throughput so far "
+            f"{rate:.3f}), {status['cpu_s']:.0f} CPU s, {status['wall_s']:.0f} s wall; resumes")

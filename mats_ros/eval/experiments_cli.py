@@ -30,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-checkpoints", action="store_true",
                    help="do not save episodes part-way (default: every 5 minutes to OUT/checkpoints/, resumed "
                         "when the same command runs again, removed when the episode's row is written)")
+    p.add_argument("--status", action="store_true",
+                   help="run nothing: show each episode saved part-way under OUT/checkpoints/ (step, goals and "
+                        "CPU so far; whether this checkout resumes it) and exit")
 
 
 def split_planners(text: str) -> list[str]:
@@ -49,6 +52,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         planners = list(family_planners(args.family))
     out = Path(args.out)
+    if args.status:
+        return show_status(out / "checkpoints")
     try:
         csv_path = run_family(args.family, planners, out, args.quick, args.jobs, groups=args.group,
                               checkpoints=not args.no_checkpoints)
@@ -65,3 +70,20 @@ def run(args: argparse.Namespace) -> int:
     print(format_table(summarize(rows)))
     print(f"csv: {csv_path}\nplot: {png}\nthroughput vs robots: {by_robots} (numbers: {by_robots.with_suffix('.csv')})")
     return 0
+
+
+def show_status(checkpoints: Path) -> int:
+    """Print one line per checkpoint file under ``checkpoints``; 2 when one is not a checkpoint."""
+    from .checkpoint import checkpoint_status, describe_status
+
+    files = sorted(checkpoints.glob("*.ckpt"))
+    if not files:
+        print(f"no episode saved part-way under {checkpoints}")
+    rc = 0
+    for path in files:
+        try:
+            print(f"{path.name}: {describe_status(checkpoint_status(path))}")
+        except ValueError as exc:
+            print(f"mats-ros experiment: {exc}", file=sys.stderr)
+            rc = 2
+    return rc
