@@ -99,8 +99,9 @@ def test_dense_quick_runs_end_to_end(tmp_path):
     quick = ex.episodes("dense", ["greedy"], quick=True)
     assert [(e.group, e.agents, e.steps) for e in quick] == [
         ("warehouse 33x46", 96, 16), ("random 17-21", 64, 16), ("maze 17-21", 64, 16)]
-    args = argparse.Namespace(family="dense", quick=True, planners="greedy,greedy@greedy-2", out=str(tmp_path), jobs=1,
-                              group=[], no_checkpoints=False)
+    parser = argparse.ArgumentParser()
+    experiments_cli.add_arguments(parser)
+    args = parser.parse_args(["dense", "--quick", "--planners", "greedy,greedy@greedy-2", "--out", str(tmp_path)])
     assert experiments_cli.run(args) == 0
     rows = ex.read_rows(tmp_path / "dense.csv")
     assert len(rows) == 6 and {r["planner"] for r in rows} == {"greedy", "greedy-2"}
