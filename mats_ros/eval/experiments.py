@@ -221,7 +221,7 @@ def checkpoint_path(checkpoints: Path, episode: Episode) -> Path:
 # ----------------------------------------------------------------------------- stopping on a signal
 
 _stop_event = None  # while run_family runs: an Event its worker processes share
-_stop_signals: list[int] = []  # the signals this process has received since
+_stop_signals: list[int] = []  # the signals this process has received since _install_stop
 
 
 class ExperimentStopped(Exception):
